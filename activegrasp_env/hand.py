@@ -1,0 +1,99 @@
+"""A free-floating Panda hand moved by a fixed constraint (VGN-style), for fast grasp labelling."""
+from __future__ import annotations
+
+import tempfile
+import xml.etree.ElementTree as ET
+from hashlib import sha256
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pybullet as p
+
+from .geometry import matrix_to_pose
+from .gripper import MAX_WIDTH, Gripper
+from .paths import cache_dir, panda_urdf
+
+_HAND_LINKS = {"panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_grasptarget"}
+
+
+def hand_urdf() -> str:
+    """Path of a hand-only URDF cut from pybullet's panda.urdf (written once into the cache)."""
+    src = panda_urdf()
+    text = src.read_text()
+    out = cache_dir() / f"panda_hand_{sha256(text.encode()).hexdigest()[:16]}.urdf"
+    if out.exists():
+        return str(out)
+    root = ET.fromstring(text)
+    robot = ET.Element("robot", name="panda_hand")
+    for el in root:
+        if el.tag == "link" and el.get("name") in _HAND_LINKS:
+            robot.append(el)
+        elif el.tag == "joint" and el.find("parent").get("link") in _HAND_LINKS and el.find("child").get("link") in _HAND_LINKS:
+            robot.append(el)
+    for mesh in robot.iter("mesh"):
+        mesh.set("filename", str(src.parent / mesh.get("filename").replace("package://", "")))
+    # Base inertial frame = link frame, so base poses and constraint frames are the hand frame itself.
+    robot.find("link[@name='panda_hand']/inertial/origin").set("xyz", "0 0 0")
+    with tempfile.NamedTemporaryFile("wb", dir=out.parent, suffix=".tmp", delete=False) as f:
+        ET.ElementTree(robot).write(f)
+    Path(f.name).replace(out)  # atomic: concurrent writers never leave a partial file
+    return str(out)
+
+
+class FreeHand(Gripper):
+    """The Panda hand alone; its pose is driven by a fixed constraint to the world."""
+
+    PARK = np.array([0.0, 0.0, 2.0])
+
+    def __init__(self, client: int, dt: float, max_force: float = 300.0):
+        self.client = client
+        self.dt = dt
+        self.max_force = max_force
+        self.body = p.loadURDF(hand_urdf(), basePosition=self.PARK.tolist(), physicsClientId=client)
+        self.hand_link = -1
+        joints = {p.getJointInfo(self.body, j, physicsClientId=client)[1].decode(): j for j in range(p.getNumJoints(self.body, physicsClientId=client))}
+        self.finger_joints = (joints["panda_finger_joint1"], joints["panda_finger_joint2"])
+        for j in self.finger_joints:
+            p.changeDynamics(self.body, j, lateralFriction=1.0, spinningFriction=0.002, physicsClientId=client)
+        self.constraint = p.createConstraint(
+            self.body, -1, -1, -1, p.JOINT_FIXED, [0, 0, 0], [0, 0, 0], self.PARK.tolist(), physicsClientId=client
+        )
+        self.reset_fingers(MAX_WIDTH)
+        self.park()
+
+    @property
+    def contact_links(self) -> tuple[int, ...]:
+        """Links whose contact with the target counts as 'the gripper touched it'."""
+        return (-1, *self.finger_joints)
+
+    def teleport(self, T: np.ndarray) -> None:
+        """Place the hand at a world-from-hand pose instantly and hold it there."""
+        pos, q = matrix_to_pose(T)
+        p.resetBasePositionAndOrientation(self.body, pos.tolist(), q.tolist(), physicsClientId=self.client)
+        p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
+        self._drive(T)
+
+    def park(self) -> None:
+        """Move the hand out of the way (2 m above the table)."""
+        T = np.eye(4)
+        T[:3, 3] = self.PARK
+        self.teleport(T)
+
+    def _drive(self, T: np.ndarray) -> None:
+        pos, q = matrix_to_pose(T)
+        p.changeConstraint(self.constraint, pos.tolist(), q.tolist(), maxForce=self.max_force, physicsClientId=self.client)
+
+    def move_hand_linear(self, goal: np.ndarray, speed: float, step: Callable[[], None]) -> bool:
+        """Move the hand in a straight line to a world-from-hand pose at ``speed`` m/s."""
+        start = self.hand_pose()
+        dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
+        n = max(1, int(np.ceil(dist / speed / self.dt)))
+        T = goal.copy()
+        for i in range(1, n + 1):
+            T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * (i / n)
+            self._drive(T)
+            step()
+        for _ in range(12):
+            step()
+        return True

@@ -1,0 +1,104 @@
+"""A clutter scene as data: which objects, at which scale and settled pose; JSON round-trip."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+SCENE_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class SceneObject:
+    """One object of a scene, at rest."""
+
+    name: str
+    """Name within its object set (e.g. ``"banana"`` or ``"procedural/023"``)."""
+    scale: float
+    """Uniform scale applied when loading."""
+    position: tuple[float, float, float]
+    """World position of the object's base (centre-of-mass frame, as PyBullet reports it), metres."""
+    orientation: tuple[float, float, float, float]
+    """Unit quaternion (x, y, z, w) of the object's base."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A settled clutter scene that loads back into the identical simulator state."""
+
+    object_set: str
+    """Name of the object set the objects come from (``"ycb"`` or ``"procedural"``)."""
+    objects: tuple[SceneObject, ...]
+    """The objects, in load order."""
+    target: int = 0
+    """Index into ``objects`` of the object to grasp."""
+    seed: int | None = None
+    """Seed the scene was generated from, if any (informational)."""
+    meta: dict = field(default_factory=dict)
+    """Free-form notes (generation statistics)."""
+
+    def __post_init__(self) -> None:
+        if not self.objects:
+            raise ValueError("a scene needs at least one object")
+        if not 0 <= self.target < len(self.objects):
+            raise ValueError(f"target index {self.target} out of range [0, {len(self.objects) - 1}]")
+        for o in self.objects:
+            vals = list(o.position) + list(o.orientation) + [o.scale]
+            if not all(math.isfinite(v) for v in vals):
+                raise ValueError(f"object {o.name!r} has a non-finite pose or scale")
+
+    @property
+    def target_name(self) -> str:
+        """Name of the target object."""
+        return self.objects[self.target].name
+
+    def with_target(self, target: int) -> "Scene":
+        """The same scene with another target index."""
+        return Scene(self.object_set, self.objects, target, self.seed, dict(self.meta))
+
+    def to_dict(self) -> dict:
+        """A JSON-ready dict (floats keep their exact value: Python writes the shortest round-trip repr)."""
+        return {
+            "format": SCENE_FORMAT,
+            "object_set": self.object_set,
+            "target": self.target,
+            "seed": self.seed,
+            "meta": self.meta,
+            "objects": [asdict(o) for o in self.objects],
+        }
+
+    @staticmethod
+    def from_dict(d: dict) -> "Scene":
+        """Parse a dict written by :meth:`to_dict`; ValueError on anything malformed."""
+        try:
+            if d.get("format") != SCENE_FORMAT:
+                raise ValueError(f"unsupported scene format {d.get('format')!r} (this version reads {SCENE_FORMAT})")
+            objs = tuple(
+                SceneObject(
+                    name=str(o["name"]),
+                    scale=float(o["scale"]),
+                    position=tuple(float(v) for v in o["position"]),
+                    orientation=tuple(float(v) for v in o["orientation"]),
+                )
+                for o in d["objects"]
+            )
+            for o in objs:
+                if len(o.position) != 3 or len(o.orientation) != 4:
+                    raise ValueError(f"object {o.name!r}: position needs 3 values and orientation 4")
+            return Scene(str(d["object_set"]), objs, int(d["target"]), d.get("seed"), dict(d.get("meta", {})))
+        except (KeyError, TypeError) as e:
+            raise ValueError(f"malformed scene description: {e!r}") from e
+
+    def save(self, path: str | Path) -> None:
+        """Write the scene as a small JSON file."""
+        Path(path).write_text(json.dumps(self.to_dict(), indent=1) + "\n")
+
+    @staticmethod
+    def load(path: str | Path) -> "Scene":
+        """Read a scene JSON file."""
+        try:
+            d = json.loads(Path(path).read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not a valid scene JSON file ({e})") from e
+        return Scene.from_dict(d)
