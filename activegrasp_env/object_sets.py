@@ -155,11 +155,12 @@ class VhacdParams:
 
     Units: the meshes are in metres, and V-HACD's ``concavity``/``gamma`` are absolute, so they are
     much smaller than V-HACD's defaults (0.0025/0.00125), which leave the mug's handle or the drill's
-    grip as one hull. ``resolution`` is the voxel budget; a larger value is not always slower.
+    grip as one hull. Measured with these defaults (pybullet 3.2.7, 2 cores): all 30 objects in about
+    2 minutes; banana 6 hulls, hammer 9, power_drill 8, scissors 25, mug 62, clamps 36-79.
     """
 
-    resolution: int = 100_000
-    """Max voxels of the voxelization (V-HACD default 100k)."""
+    resolution: int = 1_000_000
+    """Max voxels of the voxelization (pybullet's default; 100k gives 3-4 hulls for banana/drill/hammer)."""
     concavity: float = 0.0001
     """Max concavity of a part before it is split further."""
     gamma: float = 0.0001
@@ -293,14 +294,17 @@ def _rewrite_urdf(src_urdf: Path, name: str, visual_obj: Path, collision_obj: Pa
 """
 
 
-def _measure_extents(urdf: str) -> tuple[float, float, float]:
-    client = p.connect(p.DIRECT)
-    try:
-        body = p.loadURDF(urdf, physicsClientId=client)
-        lo, hi = p.getAABB(body, -1, physicsClientId=client)
-    finally:
-        p.disconnect(client)
-    return tuple(float(h - l) for l, h in zip(lo, hi))  # type: ignore[return-value]
+def _obj_extents(obj_path: Path) -> tuple[float, float, float]:
+    """Box size of an OBJ's vertices (pybullet's getAABB would add its ~5 mm contact margin per side)."""
+    lo = np.full(3, np.inf)
+    hi = np.full(3, -np.inf)
+    with open(obj_path) as f:
+        for line in f:
+            if line.startswith("v "):
+                v = np.array(line.split()[1:4], dtype=float)
+                lo = np.minimum(lo, v)
+                hi = np.maximum(hi, v)
+    return tuple(float(x) for x in hi - lo)  # type: ignore[return-value]
 
 
 def _build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> dict:
@@ -326,7 +330,7 @@ def _build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> d
             meta = json.loads(meta_path.read_text())
     if meta is None:
         hulls = sum(1 for line in collision.open() if line.startswith("o "))
-        meta = {"name": name, "hulls": hulls, "extents": _measure_extents(str(urdf)),
+        meta = {"name": name, "hulls": hulls, "extents": _obj_extents(collision),
                 "vhacd": dataclasses.asdict(params), "source_sha256": sha256_file(src_obj)}
         _write_atomic(meta_path, json.dumps(meta, indent=1))
     meta = dict(meta)
