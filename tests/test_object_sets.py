@@ -199,9 +199,10 @@ def test_all_ycb_build_load_and_settle(world):
         body = i + 1
         pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=world)
         lin, ang = p.getBaseVelocity(body, physicsClientId=world)
-        lo, hi = p.getAABB(body, -1, physicsClientId=world)
-        assert lo[2] > -0.02, f"{name} sank through the plane"
-        assert hi[2] < max(s.spec(name).extents) + 0.03, f"{name} is not resting"
+        contacts = p.getContactPoints(body, 0, physicsClientId=world)  # body 0 is the plane
+        assert contacts, f"{name} is not resting on the plane"
+        assert min(c[8] for c in contacts) > -0.005, f"{name} sinks into the plane"
+        assert pos[2] < max(s.spec(name).extents), f"{name} is not resting"
         assert np.linalg.norm(lin) < 0.05, f"{name} still moving ({np.linalg.norm(lin):.3f} m/s)"
         assert np.hypot(pos[0] - (i % 6) * 0.4, pos[1] - (i // 6) * 0.4) < 0.15, f"{name} rolled away"
 
@@ -282,3 +283,22 @@ def test_apply_dynamics_multiple_worlds():
     finally:
         p.disconnect(a)
         p.disconnect(b)
+
+
+@needs_ycb
+def test_ycb_concurrent_builders_do_not_corrupt_the_cache(tmp_path):
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as ex:
+        futs = [ex.submit(os_mod._build_entry, YCB_DIR, "strawberry", str(tmp_path), FAST) for _ in range(2)]
+        metas = [f.result() for f in futs]
+    assert metas[0]["urdf"] == metas[1]["urdf"]
+    col = Path(metas[0]["urdf"]).parent / "collision.obj"
+    assert sum(1 for line in col.open() if line.startswith("o ")) == metas[0]["hulls"] >= 1
+    assert not list(tmp_path.rglob("*.tmp*")) and not list(tmp_path.rglob("*.log"))
+    c = p.connect(p.DIRECT)
+    try:
+        assert p.loadURDF(metas[0]["urdf"], physicsClientId=c) >= 0
+    finally:
+        p.disconnect(c)
