@@ -89,7 +89,7 @@ class MotionConfig:
     """Max joint-space step (rad) between collision-checked configurations along a path."""
     collision_margin: float = 0.0
     """Distance (m) below which robot and scene are considered in collision (0: touching)."""
-    ik_retries: int = 24
+    ik_retries: int = 16
     """Initial configurations per IK problem (the current and home configurations plus seeded random ones)."""
     ik_iterations: int = 60
     """Maximum Gauss-Newton iterations per IK solve."""

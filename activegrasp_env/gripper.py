@@ -20,6 +20,8 @@ class Gripper:
 
     client: int
     body: int
+    finger_command: tuple[float, float] = (MAX_WIDTH, 40.0)
+    """Last commanded (opening, force) of the fingers."""
     hand_link: int
     finger_joints: tuple[int, int]
 
@@ -55,6 +57,7 @@ class Gripper:
     def command_fingers(self, width: float, force: float) -> None:
         """Position-control the fingers towards an opening with a bounded force per finger."""
         half = float(np.clip(width, 0.0, MAX_WIDTH)) / 2.0
+        self.finger_command = (float(width), float(force))
         p.setJointMotorControlArray(
             self.body,
             list(self.finger_joints),

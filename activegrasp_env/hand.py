@@ -82,6 +82,7 @@ class FreeHand(Gripper):
 
     def _drive(self, T: np.ndarray) -> None:
         pos, q = matrix_to_pose(T)
+        self.drive_target = np.array(T, dtype=np.float64)
         p.changeConstraint(self.constraint, pos.tolist(), q.tolist(), maxForce=self.max_force, physicsClientId=self.client)
 
     def move_hand_linear(self, goal: np.ndarray, speed: float, step: Callable[[], None]) -> bool:

@@ -56,14 +56,18 @@ class PandaKinematics:
         q = np.atleast_2d(q)
         return np.all((q >= self.low - tol) & (q <= self.high + tol), axis=1)
 
-    def ik(self, targets: np.ndarray, q_current: np.ndarray) -> IKResult:
-        """Solve IK for (N, 4, 4) base-from-hand targets; among converged restarts prefer the one closest to q_current."""
+    def ik(self, targets: np.ndarray, q_current: np.ndarray, retries: int | None = None, enforce_limits: bool = True) -> IKResult:
+        """Solve IK for (N, 4, 4) base-from-hand targets; among converged restarts prefer the one closest to q_current.
+
+        ``retries`` (default: the configured number) restarts are tried per target: the current configuration,
+        home, then fixed seeded random ones; one restart suffices for short Cartesian steps.
+        """
         targets = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
         n = targets.shape[0]
         if n == 0:
             return IKResult(np.zeros((0, 7)), np.zeros(0, dtype=bool))
         q_current = np.asarray(q_current, dtype=np.float64).reshape(7)
-        restarts = np.vstack([q_current, HOME_Q, self._random_restarts])[: self.retries]
+        restarts = np.vstack([q_current, HOME_Q, self._random_restarts])[: retries or self.retries]
         solver = pk.PseudoInverseIK(
             self.chain,
             retry_configs=torch.as_tensor(restarts),
@@ -73,6 +77,7 @@ class PandaKinematics:
             rot_tolerance=self.rot_tol,
             early_stopping_any_converged=False,
             early_stopping_no_improvement="all",
+            enforce_joint_limits=enforce_limits,
         )
         sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(targets), dtype=torch.float64))
         qs = sol.solutions.numpy()  # (N, R, 7)

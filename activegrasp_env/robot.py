@@ -72,6 +72,7 @@ class PandaArm(Gripper):
         self.reset_fingers(width)
 
     def _hold(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        self.hold_command = (np.array(q, dtype=np.float64), None if qd is None else np.array(qd, dtype=np.float64))
         p.setJointMotorControlArray(
             self.body,
             list(range(ARM_JOINTS)),
@@ -189,7 +190,7 @@ class PandaArm(Gripper):
         n = max(2, int(np.ceil(np.linalg.norm(d) / spacing)) + 1)
         targets = np.repeat(goal[None], n, axis=0)
         targets[:, :3, 3] = start[:3, 3] + np.linspace(0, 1, n)[:, None] * d
-        res = self.kin.ik(targets[1:], self.q())
+        res = self.kin.ik(targets[1:], self.q(), retries=1, enforce_limits=False)
         if not res.ok.all():
             return None, "no IK solution along the straight-line path"
         path = np.vstack([self.q(), res.q])

@@ -34,8 +34,10 @@ class WorldState:
     state_id: int
     build: int
     arm_q: np.ndarray | None = None
-    hand_pose: np.ndarray | None = None
-    finger_width: float = MAX_WIDTH
+    arm_command: tuple | None = None
+    hand_target: np.ndarray | None = None
+    finger_command: tuple[float, float] = (MAX_WIDTH, 40.0)
+    sim_time: float = 0.0
 
 
 @dataclass
@@ -106,9 +108,16 @@ class World:
     def _load_objects(self, objs: Sequence[SceneObject]) -> None:
         for o in objs:
             spec = self._spec(o.name, o.scale)
-            b = load_object(self.client, spec, o.position, o.orientation)
+            b = self._load(spec, o.position, o.orientation)
             p.resetBasePositionAndOrientation(b, o.position, o.orientation, physicsClientId=self.client)
             self.body_ids.append(b)
+
+    def _load(self, spec, position, orientation) -> int:
+        b = load_object(self.client, spec, position, orientation)
+        # Sleeping (deactivation) timers are not part of PyBullet's saved state: with sleeping on,
+        # a restored state would not continue exactly as the original did.
+        p.changeDynamics(b, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client)
+        return b
 
     def _spec(self, name: str, scale: float):
         spec = self.objects.spec(name)
@@ -150,7 +159,7 @@ class World:
             xy = [cx + rng.uniform(-sx / 2, sx / 2), cy + rng.uniform(-sy / 2, sy / 2)]
             top = max([p.getAABB(b, physicsClientId=self.client)[1][2] for b, _, _ in placed] + [0.0])
             radius = 0.5 * float(np.linalg.norm(spec.extents)) if spec.extents else 0.1
-            b = load_object(self.client, spec, [xy[0], xy[1], top + sc.drop_height + radius], q.tolist())
+            b = self._load(spec, [xy[0], xy[1], top + sc.drop_height + radius], q.tolist())
             placed.append((b, name, spec.scale))
             settle_time += self._settle([x for x, _, _ in placed])
             for entry in list(placed):
@@ -168,8 +177,22 @@ class World:
             objects=tuple(objs),
             target=int(rng.integers(len(objs))),
             seed=None if isinstance(seed, np.random.Generator) else int(seed),
-            meta={"drops": drops, "settle_sim_time": round(settle_time, 3), "gen_wall_time": round(time.perf_counter() - t0, 3)},
+            meta={"drops": drops, "settle_sim_time": round(settle_time, 3)},
         )
+        self.last_generation_seconds = time.perf_counter() - t0  # wall time: kept out of the (deterministic) scene
+        self.load_scene(scene)
+        return scene
+
+    def single_object_scene(self, name: str, xy: Sequence[float] = (0.5, 0.0), yaw: float = 0.0, upright: bool = True) -> Scene:
+        """Place one object (resting in its URDF orientation turned by ``yaw``) on the table, settle and load it."""
+        spec = self.objects.spec(name)
+        self._build()
+        q = np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)]) if upright else np.array([0.7071068, 0.0, 0.0, 0.7071068])
+        h = (max(spec.extents) if spec.extents else 0.2) / 2 + 0.01
+        b = self._load(spec, [xy[0], xy[1], h], q.tolist())
+        self._settle([b])
+        pos, orn = p.getBasePositionAndOrientation(b, physicsClientId=self.client)
+        scene = Scene(self.objects.name, (SceneObject(name, float(spec.scale), tuple(map(float, pos)), tuple(map(float, orn))),), 0)
         self.load_scene(scene)
         return scene
 
@@ -365,26 +388,42 @@ class World:
 
     # -- state ------------------------------------------------------------------------------------------------
     def save_state(self) -> WorldState:
-        """Snapshot the full simulation state in memory (valid until the next scene is loaded)."""
+        """Snapshot the full simulation state in memory (valid until the next scene is loaded).
+
+        Restoring a state saved right after a scene was loaded reproduces the original continuation
+        bitwise; see :meth:`restore_state` for states saved mid-contact.
+        """
         sid = p.saveState(physicsClientId=self.client)
         return WorldState(
             sid,
             self._build_count,
             arm_q=None if self.arm is None else self.arm.q(),
-            hand_pose=None if self.hand is None else self.hand.hand_pose(),
-            finger_width=self.gripper.width(),
+            arm_command=None if self.arm is None else self.arm.hold_command,
+            hand_target=None if self.hand is None else self.hand.drive_target.copy(),
+            finger_command=self.gripper.finger_command,
+            sim_time=self.sim_time,
         )
 
     def restore_state(self, state: WorldState) -> None:
         """Return to a snapshot taken by :meth:`save_state` in the current scene."""
         if state.build != self._build_count:
             raise ValueError("this state belongs to an earlier scene of the world; states are valid until the next reset")
+        # PyBullet's restoreState does not drop the contact cache built since the snapshot, so the
+        # continuation would warm-start from stale contacts. Separating every body and running collision
+        # detection clears that cache first: a state saved at scene load then continues bitwise as the
+        # original did (one saved mid-contact continues to within ~1e-6 m).
+        movable = list(self.body_ids) + ([self.hand.body] if self.hand is not None else [])
+        for i, b in enumerate(movable):
+            p.resetBasePositionAndOrientation(b, [100.0 + 3.0 * i, 100.0, 100.0], [0, 0, 0, 1], physicsClientId=self.client)
+        p.performCollisionDetection(physicsClientId=self.client)
         p.restoreState(state.state_id, physicsClientId=self.client)
+        # Motor commands are not part of PyBullet's state: re-issue the ones in force at the snapshot.
         if self.arm is not None:
-            self.arm._hold(state.arm_q)
+            self.arm._hold(*state.arm_command)
         if self.hand is not None:
-            self.hand._drive(state.hand_pose)
-        self.gripper.command_fingers(state.finger_width, self.config.grasp.close_force)
+            self.hand._drive(state.hand_target)
+        self.gripper.command_fingers(*state.finger_command)
+        self.sim_time = state.sim_time
 
     def close(self) -> None:
         """Disconnect the physics client (idempotent)."""
