@@ -1,0 +1,143 @@
+"""Configuration dataclasses of the Gaussian map: rendering, training, Fisher information, points.
+
+Every field is documented where it is declared. Defaults are chosen so that, on 2 CPU cores, a map
+update takes well under 10 s per added view and the Fisher information of 128 candidate views takes
+under 2 s (see ``docs/gaussian_map.md`` for the measured figures and the trade-offs).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """How Gaussians are projected and composited."""
+
+    near: float = 0.02
+    """Gaussians whose camera-frame depth z is below this (metres) are culled."""
+    dilation_px2: float = 0.3
+    """Low-pass filter added to the 2D variance (pixels^2), as in 3DGS, so sub-pixel Gaussians stay visible."""
+    alpha_max: float = 0.99
+    """Per-pair alpha is capped at this value (keeps 1 - alpha away from 0)."""
+    alpha_min: float = 1.0 / 255.0
+    """Pairs with alpha below this are skipped (contribute nothing and get no gradient)."""
+    transmittance_min: float = 1e-4
+    """Early termination: a Gaussian whose inclusion would drop transmittance below this is not composited,
+    nor is anything behind it (the rule of the 3DGS CUDA rasteriser)."""
+    max_pairs_per_chunk: int = 2_000_000
+    """Memory bound: (pixel, Gaussian) pairs are processed in chunks of image rows holding at most about
+    this many pairs (a chunk holds at least one row)."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How the map is initialised from views and optimised after every added view."""
+
+    train_width: int = 80
+    """Views are resampled (nearest pixel centre) to this width for training; height keeps the aspect ratio."""
+    init_stride: int = 2
+    """Pixel stride (at training resolution) when unprojecting background pixels into new Gaussians."""
+    target_init_stride: int = 1
+    """Pixel stride for target-mask pixels (denser, so the target gets more Gaussians)."""
+    init_opacity: float = 0.8
+    """Opacity of newly created Gaussians."""
+    init_scale_factor: float = 0.6
+    """New Gaussian scale = factor * stride * depth / f, i.e. a fraction of the unprojected pixel spacing."""
+    semantic_init_logit: float = 3.0
+    """Initial semantic logit magnitude: +3 on target pixels, -3 elsewhere. Must be finite (see gaussians.py)."""
+    new_view_alpha_threshold: float = 0.5
+    """On views after the first, pixels whose rendered accumulated alpha is below this get new Gaussians."""
+    new_view_depth_margin: float = 0.02
+    """... as do pixels whose observed depth is in front of the rendered depth by more than this (metres)."""
+    steps_per_view: int = 60
+    """Optimisation steps after each added view (the paper used 1000 on a GPU; see the docs for the CPU choice)."""
+    new_view_probability: float = 0.5
+    """Probability that a step trains on the newest view (otherwise a uniformly drawn earlier/any view)."""
+    lr_means: float = 5e-4
+    """Adam learning rate of the means (metres)."""
+    lr_log_scales: float = 1e-2
+    """Adam learning rate of the log scales."""
+    lr_opacity: float = 5e-2
+    """Adam learning rate of the opacity logits."""
+    lr_sh0: float = 2e-2
+    """Adam learning rate of the degree-0 SH colour coefficients."""
+    lr_semantic: float = 5e-2
+    """Adam learning rate of the semantic logits."""
+    adam_betas: tuple[float, float] = (0.9, 0.999)
+    """Adam beta1, beta2."""
+    adam_eps: float = 1e-15
+    """Adam epsilon (3DGS uses 1e-15)."""
+    w_rgb: float = 1.0
+    """Weight of the photometric L1 term (on pixels with finite observed depth)."""
+    w_ssim: float = 0.0
+    """Weight of the (1 - SSIM) term; 0 disables it (it is the costliest term on CPU)."""
+    w_depth: float = 5.0
+    """Weight of the depth L1 term (metres; on pixels with finite observed depth)."""
+    w_semantic: float = 0.2
+    """Weight of the semantic BCE between rendered target probability and the target mask."""
+    w_alpha: float = 0.5
+    """Weight of the L1 between accumulated alpha and 1 (finite depth) / 0 (inf depth)."""
+    densify_every: int = 30
+    """Densify and prune every this many optimisation steps (counted over the map's lifetime)."""
+    densify_fraction: float = 0.05
+    """At each densification, the Gaussians with the largest mean-gradient norms (this fraction) are cloned or split."""
+    split_scale: float = 0.008
+    """Densified Gaussians larger than this (metres) are split in two (scale / 1.6); smaller ones are cloned."""
+    prune_opacity: float = 0.03
+    """Gaussians with opacity below this are pruned."""
+    prune_scale: float = 0.05
+    """Gaussians with scale above this (metres) are pruned."""
+    max_gaussians: int = 5000
+    """Hard cap on the number of Gaussians (new-view initialisation and densification respect it)."""
+    seed: int = 0
+    """Seed of the map's own random generator (view sampling, splitting)."""
+    num_threads: int = 2
+    """torch threads used during updates (set consistently for bitwise determinism)."""
+    deterministic: bool = True
+    """Run updates under ``torch.use_deterministic_algorithms(True)`` (restored afterwards)."""
+
+
+@dataclass(frozen=True)
+class FisherConfig:
+    """Which rendered channels and parameters enter the diagonal Fisher information, and at what resolution."""
+
+    candidate_width: int = 32
+    """Candidate views are rendered at this width (height keeps the aspect ratio) for the Fisher."""
+    w_rgb: float = 1.0
+    """Weight of each colour channel's squared Jacobian."""
+    w_depth: float = 1.0
+    """Weight of the depth channel's squared Jacobian (depth in metres)."""
+    w_semantic: float = 0.0
+    """Weight of the semantic-probability channel (0 leaves it out)."""
+    all_params: bool = False
+    """If True, also return the Fisher of log-scales, opacity logits, SH colour and semantic logits (FisherRF)."""
+    prior_precision: float = 1e-6
+    """lambda of the training-view precision H_D = sum_views diag(J^T J) + lambda * I."""
+
+
+@dataclass(frozen=True)
+class PointsConfig:
+    """How foreground / background point sets for the grasp model are drawn from the map."""
+
+    semantic_threshold: float = 0.5
+    """Foreground Gaussians have target probability above this."""
+    min_opacity: float = 0.3
+    """Only Gaussians with opacity above this are used."""
+    dbscan_eps: float = 0.01
+    """DBSCAN neighbourhood radius (metres)."""
+    dbscan_min_samples: int = 50
+    """DBSCAN core-point neighbour count."""
+    background_radius: float = 0.15
+    """Background Gaussians are taken within this radius (metres) of the foreground centre."""
+    num_points: int = 512
+    """Each set is down-sampled to this many points by farthest point sampling."""
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """All settings of the Gaussian map."""
+
+    render: RenderConfig = field(default_factory=RenderConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    fisher: FisherConfig = field(default_factory=FisherConfig)
+    points: PointsConfig = field(default_factory=PointsConfig)
