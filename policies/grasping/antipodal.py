@@ -1,0 +1,440 @@
+"""A geometric baseline: antipodal grasps sampled on the observed points of the target.
+
+Observation-only (numpy + scipy): nothing here imports pybullet or the world.
+
+Pipeline of :class:`AntipodalGraspPolicy`:
+
+1. Unproject every view (world frame), split target (``target_mask``) and scene points, crop the scene
+   around the target, voxel-downsample both.
+2. Estimate target normals by PCA on the k nearest neighbours, oriented toward the cameras that saw them.
+3. Sample anchor points; for each, find the partner point that makes the most antipodal pair within the
+   friction cone and no wider than ``max_width - 2 * width_clearance``.
+4. For each pair, grasp frames with the closing axis (grasp y) along the pair, the approach (grasp z)
+   perpendicular to it: the most top-down one and a few rotations about y, kept if within
+   ``max_tilt_deg`` of straight down; the centre at the pair midpoint, optionally pushed along the approach.
+5. Rank by a pre-score (antipodality, approach prior, centring), then check, best first, a box model of the
+   two fingers and the palm (swept back along the approach by the pre-grasp distance) against all observed
+   points except the target points between the fingers; non-target points between the fingers count as
+   collisions. Collision-free grasps get a final score (+ clearance, + how deep the fingers enclose the
+   target), are sorted, de-duplicated, and returned.
+
+Grasp frame convention (see :mod:`activegrasp_env.types`): position midway between the fingertip pads,
+approach along +z, fingers close along y, quaternion (x, y, z, w).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from activegrasp_env.types import RGBDView
+
+from .base import GRASP_ROW, empty_grasps
+
+
+@dataclass(frozen=True)
+class AntipodalConfig:
+    """Parameters of :class:`AntipodalGraspPolicy`; lengths in metres, angles in degrees."""
+
+    num_samples: int = 300
+    """Anchor points sampled on the target per call (each yields at most one antipodal pair)."""
+    friction_cone_deg: float = 25.0
+    """Half-angle of the friction cone: both contact normals must be within it of the closing axis."""
+    max_width: float = 0.08
+    """Maximum gripper opening (the Panda's 8 cm)."""
+    width_clearance: float = 0.01
+    """Opening added on each side of the pair (the pair may be at most ``max_width - 2 * this`` wide)."""
+    min_pair_distance: float = 0.006
+    """Pairs closer than this are rejected (both points on the same surface patch)."""
+    voxel_size: float = 0.004
+    """Voxel edge for downsampling the target points."""
+    scene_voxel_size: float = 0.006
+    """Voxel edge for downsampling the (non-target) scene points used for collision checks."""
+    scene_crop_radius: float = 0.30
+    """Scene points farther than this from the target's centroid are ignored."""
+    normal_neighbours: int = 12
+    """Neighbours used for the PCA normal of each target point."""
+    max_tilt_deg: float = 60.0
+    """Approach directions more than this away from straight down (-z) are not considered."""
+    approach_angles_deg: tuple[float, ...] = (0.0, -25.0, 25.0, -50.0, 50.0)
+    """Rotations about the closing axis, relative to the most top-down approach, that are tried."""
+    depth_offsets: tuple[float, ...] = (0.0, 0.012)
+    """Shifts of the grasp centre from the pair midpoint along the approach (deeper), tried per frame."""
+    finger_depth: float = 0.039
+    """Distance from the palm face to the grasp centre along the approach (Panda: the hand's collision mesh
+    ends 0.039 m behind the grasp frame)."""
+    finger_tip: float = 0.008
+    """How far the fingertips reach beyond the grasp centre along the approach."""
+    finger_thickness: float = 0.026
+    """Finger size along the closing axis (the Panda finger's collision mesh, widest at its base)."""
+    finger_breadth: float = 0.021
+    """Finger size along the grasp x axis."""
+    palm_size: tuple[float, float, float] = (0.064, 0.208, 0.092)
+    """Palm box (x, y, z) behind the fingers: the Panda hand's collision mesh."""
+    approach_sweep: float = 0.10
+    """The gripper model is swept back along the approach by this much (the world's pre-grasp distance)."""
+    collision_margin: float = 0.004
+    """Observed points closer than this to the gripper model count as collisions."""
+    clearance_cap: float = 0.02
+    """Clearance beyond this earns no extra score."""
+    max_table_z: float = 0.0
+    """Height of the table top; the fingertips and palm corners must stay ``collision_margin`` above it."""
+    table_band: float = 0.004
+    """Non-target points lower than ``max_table_z + table_band`` are taken as the table and not checked point-wise."""
+    w_antipodal: float = 1.0
+    """Score weight of antipodality (1 when both normals lie on the closing axis, 0 at the cone's edge)."""
+    w_approach: float = 1.0
+    """Score weight of the approach prior: cos(angle from straight down)."""
+    w_side: float = 0.3
+    """Score weight of approaching away from the robot base (from the robot's side), the arm being at the origin."""
+    w_centring: float = 0.5
+    """Score weight of the pair midpoint being near the target's centroid (horizontal distance)."""
+    centring_scale: float = 0.04
+    """Length scale of the centring term exp(-d / scale)."""
+    w_clearance: float = 0.4
+    """Score weight of the distance between the fingers/palm and the nearest observed point."""
+    w_enclosure: float = 0.6
+    """Score weight of how deep the target reaches between the fingers (toward the palm), up to ``enclosure_cap``."""
+    enclosure_cap: float = 0.03
+    """Enclosure depth beyond this earns no extra score."""
+    max_checked: int = 1536
+    """At most this many candidates (best pre-score first) are collision-checked per call."""
+    check_chunk: int = 128
+    """Candidates collision-checked per vectorised batch."""
+    nms_distance: float = 0.008
+    """Grasps whose centres are closer than this and whose frames are within ``nms_angle_deg`` are duplicates."""
+    nms_angle_deg: float = 20.0
+    """See ``nms_distance``."""
+    seed: int = 0
+    """Seed of the sampler when a call passes ``seed=None``."""
+
+    def __post_init__(self) -> None:
+        if self.num_samples < 1:
+            raise ValueError(f"num_samples must be >= 1, got {self.num_samples}")
+        if not 0.0 < self.friction_cone_deg < 90.0:
+            raise ValueError(f"friction_cone_deg must be in (0, 90), got {self.friction_cone_deg}")
+        if not 0.0 < self.max_width <= 0.08:
+            raise ValueError(f"max_width must be in (0, 0.08], got {self.max_width}")
+        if self.max_width - 2 * self.width_clearance <= self.min_pair_distance:
+            raise ValueError("max_width - 2 * width_clearance must exceed min_pair_distance")
+        if self.voxel_size <= 0 or self.scene_voxel_size <= 0:
+            raise ValueError("voxel sizes must be positive")
+        if not 0.0 < self.max_tilt_deg <= 90.0:
+            raise ValueError(f"max_tilt_deg must be in (0, 90], got {self.max_tilt_deg}")
+        if not self.approach_angles_deg or not self.depth_offsets:
+            raise ValueError("approach_angles_deg and depth_offsets must not be empty")
+        if self.normal_neighbours < 3:
+            raise ValueError("normal_neighbours must be >= 3")
+
+
+def _views_points(views: Sequence[RGBDView]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Validate the views; (target points, their unit directions to the camera, scene points, camera centres)."""
+    tgt, tdir, scn, cams = [], [], [], []
+    for i, v in enumerate(views):
+        depth = np.asarray(getattr(v, "depth", None))
+        mask = np.asarray(getattr(v, "target_mask", None))
+        pose = np.asarray(getattr(v, "pose", None), dtype=np.float64)
+        k = getattr(v, "intrinsics", None)
+        if depth.ndim != 2:
+            raise ValueError(f"view {i}: depth must be a (H, W) array, got shape {depth.shape}")
+        if mask.shape != depth.shape:
+            raise ValueError(f"view {i}: target_mask shape {mask.shape} differs from depth shape {depth.shape}")
+        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+            raise ValueError(f"view {i}: pose must be a finite 4x4 world-from-camera matrix, got shape {pose.shape}")
+        if k is None or (k.height, k.width) != depth.shape:
+            raise ValueError(f"view {i}: intrinsics must describe a {depth.shape[1]}x{depth.shape[0]} image")
+        valid = np.isfinite(depth) & (depth > 0)
+        v_, u_ = np.nonzero(valid)
+        d = depth[v_, u_].astype(np.float64)
+        pc = np.stack([(u_ + 0.5 - k.cx) / k.fx * d, (v_ + 0.5 - k.cy) / k.fy * d, d], axis=1)
+        pw = pc @ pose[:3, :3].T + pose[:3, 3]
+        is_t = mask[v_, u_].astype(bool)
+        cam = pose[:3, 3]
+        tp = pw[is_t]
+        dirs = cam - tp
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        tgt.append(tp)
+        tdir.append(dirs)
+        scn.append(pw[~is_t])
+        cams.append(cam)
+    return np.concatenate(tgt), np.concatenate(tdir), np.concatenate(scn), np.array(cams)
+
+
+def voxel_downsample(points: np.ndarray, voxel: float, extra: np.ndarray | None = None):
+    """Mean of the points (and of ``extra`` rows, e.g. view directions) in each occupied voxel."""
+    if len(points) == 0:
+        return points if extra is None else (points, extra)
+    keys = np.floor(points / voxel).astype(np.int64)
+    keys -= keys.min(axis=0)
+    dims = keys.max(axis=0) + 1
+    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
+    _, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
+    inv = inv.reshape(-1)
+
+    def mean(a: np.ndarray) -> np.ndarray:
+        out = np.zeros((len(counts), a.shape[1]))
+        np.add.at(out, inv, a)
+        return out / counts[:, None]
+
+    pts = mean(points)
+    if extra is None:
+        return pts
+    return pts, mean(extra)
+
+
+def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int) -> np.ndarray:
+    """(N, 3) unit normals by PCA of the k nearest neighbours, flipped toward ``view_dirs`` (point-to-camera)."""
+    n = len(points)
+    k = min(k, n)
+    _, idx = cKDTree(points).query(points, k=k)
+    idx = np.asarray(idx).reshape(n, k)
+    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    _, vecs = np.linalg.eigh(cov)
+    normals = vecs[:, :, 0]
+    flip = np.einsum("ni,ni->n", normals, view_dirs) < 0
+    normals[flip] *= -1
+    return normals
+
+
+def matrices_to_quats(R: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions (x, y, z, w), w >= 0, of (N, 3, 3) rotation matrices."""
+    R = np.asarray(R, dtype=np.float64)
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    # 4*|component|^2 from the diagonal; the largest one is the numerically safe reference.
+    mag = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22], 1)
+    big = np.argmax(mag, axis=1)
+    d = 2.0 * np.sqrt(np.maximum(mag[np.arange(len(R)), big], 1e-300))  # 4 * |reference component|
+    wx, wy, wz = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    xy, xz, yz = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    sq = d * d / 4  # 4 * component^2
+    rows = {
+        0: (sq, xy, xz, wx),
+        1: (xy, sq, yz, wy),
+        2: (xz, yz, sq, wz),
+        3: (wx, wy, wz, sq),
+    }
+    q = np.empty((len(R), 4))
+    for b, cols in rows.items():
+        i = big == b
+        q[i] = np.stack([c[i] for c in cols], 1) / d[i, None]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1
+    return q
+
+
+def _box_distance(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Euclidean distance from points q (..., 3) to the axis-aligned box [lo, hi] (0 inside); lo/hi broadcast."""
+    gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
+    return np.sqrt(np.einsum("...i,...i->...", gap, gap))
+
+
+class AntipodalGraspPolicy:
+    """Antipodal grasps on the fused target points of one or more RGB-D views (see the module docstring)."""
+
+    name = "antipodal"
+
+    def __init__(self, config: AntipodalConfig | None = None):
+        self.config = config or AntipodalConfig()
+        self.last_info: dict = {}
+        """Counts of the last call (points, pairs, candidates checked, collision-free), for diagnostics."""
+
+    # -- public -----------------------------------------------------------------------------------------------
+    def __call__(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> np.ndarray:
+        """(max_grasps, 8) ranked grasps [x, y, z, qx, qy, qz, qw, width] in the world frame, NaN-padded rows.
+
+        No views, or no target pixel in any view, or no feasible antipodal grasp: all rows are NaN (the
+        world then reports Invalid, "no grasp given"). Malformed views raise ValueError.
+        """
+        if isinstance(max_grasps, bool) or not isinstance(max_grasps, (int, np.integer)) or max_grasps < 1:
+            raise ValueError(f"max_grasps must be a positive integer, got {max_grasps!r}")
+        if isinstance(views, RGBDView):
+            views = [views]
+        out = empty_grasps(int(max_grasps))
+        self.last_info = {"target_points": 0, "pairs": 0, "checked": 0, "feasible": 0}
+        if views is None or len(views) == 0:
+            return out
+        cfg = self.config
+        rng = np.random.default_rng(cfg.seed if seed is None else seed)
+        tgt, tdir, scn, _ = _views_points(views)
+        if len(tgt) < cfg.normal_neighbours:
+            return out
+        tgt, tdir = voxel_downsample(tgt, cfg.voxel_size, tdir)
+        centroid = tgt.mean(axis=0)
+        # The table top is modelled analytically (see _check); its points are dropped.
+        near = np.linalg.norm(scn - centroid, axis=1) < cfg.scene_crop_radius
+        scn = voxel_downsample(scn[near & (scn[:, 2] > cfg.max_table_z + cfg.table_band)], cfg.scene_voxel_size)
+        self.last_info["target_points"] = len(tgt)
+        if len(tgt) < cfg.normal_neighbours:
+            return out
+        normals = estimate_normals(tgt, tdir, cfg.normal_neighbours)
+        pairs = self._sample_pairs(tgt, normals, rng)
+        self.last_info["pairs"] = len(pairs[0])
+        if len(pairs[0]) == 0:
+            return out
+        cand = self._frames(tgt, pairs, centroid)
+        if len(cand["pos"]) == 0:
+            return out
+        keep = self._check(cand, tgt, scn)
+        if not np.any(keep):
+            return out
+        order = np.argsort(-cand["score"][keep], kind="stable")
+        idx = np.nonzero(keep)[0][order]
+        idx = self._nms(cand, idx, int(max_grasps))
+        self.last_info["feasible"] = int(keep.sum())
+        q = matrices_to_quats(cand["R"][idx])
+        rows = np.concatenate([cand["pos"][idx], q, cand["width"][idx, None]], axis=1)
+        out[: len(rows)] = rows
+        return out
+
+    # -- steps ------------------------------------------------------------------------------------------------
+    def _sample_pairs(self, pts: np.ndarray, normals: np.ndarray, rng: np.random.Generator):
+        """(anchor index, partner index, quality in [0, 1]) of antipodal pairs."""
+        cfg = self.config
+        n = len(pts)
+        a = rng.choice(n, size=min(n, cfg.num_samples), replace=False)
+        a.sort()
+        cos_cone = math.cos(math.radians(cfg.friction_cone_deg))
+        max_d = cfg.max_width - 2 * cfg.width_clearance
+        D = pts[None, :, :] - pts[a][:, None, :]  # anchor -> partner
+        dist = np.linalg.norm(D, axis=2)
+        ok = (dist >= cfg.min_pair_distance) & (dist <= max_d)
+        dh = D / np.where(dist > 0, dist, 1.0)[..., None]
+        c1 = -np.einsum("ai,ani->an", normals[a], dh)  # anchor pushes inward along -n_a
+        c2 = np.einsum("ni,ani->an", normals, dh)  # partner's outward normal along the pair
+        qual = np.where(ok, np.minimum(c1, c2), -np.inf)
+        # Small seeded jitter so ties between equally good partners are broken by the generator.
+        qual = qual + rng.uniform(0.0, 1e-3, size=qual.shape)
+        j = np.argmax(qual, axis=1)
+        best = qual[np.arange(len(a)), j]
+        good = best >= cos_cone
+        ai, ji = a[good], j[good]
+        quality = np.clip((np.minimum(c1, c2)[np.nonzero(good)[0], ji] - cos_cone) / (1 - cos_cone), 0.0, 1.0)
+        return ai, ji, quality
+
+    def _frames(self, pts: np.ndarray, pairs, centroid: np.ndarray) -> dict:
+        """Candidate grasps (several approaches and depths per pair) with their pre-scores."""
+        cfg = self.config
+        ai, ji, quality = pairs
+        p1, p2 = pts[ai], pts[ji]
+        mid = (p1 + p2) / 2
+        y = p2 - p1
+        d = np.linalg.norm(y, axis=1)
+        y /= d[:, None]
+        down = np.array([0.0, 0.0, -1.0])
+        zt = down[None] - (y @ down)[:, None] * y  # most top-down approach perpendicular to y
+        zn = np.linalg.norm(zt, axis=1)
+        ok = zn > 0.2  # a (near-)vertical closing axis has no top-down-ish approach
+        y, zt, mid, d, quality = y[ok], zt[ok] / zn[ok, None], mid[ok], d[ok], quality[ok]
+        b = np.cross(y, zt)
+        ang = np.radians(np.asarray(cfg.approach_angles_deg, dtype=np.float64))
+        offs = np.asarray(cfg.depth_offsets, dtype=np.float64)
+        P, A, O = len(mid), len(ang), len(offs)
+        z = np.cos(ang)[None, :, None] * zt[:, None, :] + np.sin(ang)[None, :, None] * b[:, None, :]  # (P, A, 3)
+        z = np.broadcast_to(z[:, :, None, :], (P, A, O, 3)).reshape(-1, 3)
+        yy = np.broadcast_to(y[:, None, None, :], (P, A, O, 3)).reshape(-1, 3).copy()
+        mm = np.broadcast_to(mid[:, None, None, :], (P, A, O, 3)).reshape(-1, 3)
+        off = np.broadcast_to(offs[None, None, :], (P, A, O)).reshape(-1)
+        dd = np.broadcast_to(d[:, None, None], (P, A, O)).reshape(-1)
+        qq = np.broadcast_to(quality[:, None, None], (P, A, O)).reshape(-1)
+        cos_down = z @ down
+        keep = cos_down >= math.cos(math.radians(cfg.max_tilt_deg)) - 1e-9
+        z, yy, mm, off, dd, qq, cos_down = z[keep], yy[keep], mm[keep], off[keep], dd[keep], qq[keep], cos_down[keep]
+        pos = mm + off[:, None] * z
+        # Canonical sign of the (symmetric) finger pair: grasp x points away from the robot base.
+        radial = np.concatenate([pos[:, :2], np.zeros((len(pos), 1))], axis=1)
+        radial /= np.maximum(np.linalg.norm(radial, axis=1, keepdims=True), 1e-9)
+        x = np.cross(yy, z)
+        flip = np.einsum("ni,ni->n", x, radial) < 0
+        yy[flip] *= -1
+        x[flip] *= -1
+        R = np.stack([x, yy, z], axis=2)
+        side = np.maximum(0.0, np.einsum("ni,ni->n", z, radial))
+        centring = np.exp(-np.linalg.norm((mm - centroid)[:, :2], axis=1) / cfg.centring_scale)
+        score = cfg.w_antipodal * qq + cfg.w_approach * cos_down + cfg.w_side * side + cfg.w_centring * centring
+        width = np.minimum(cfg.max_width, dd + 2 * cfg.width_clearance)
+        return {"pos": pos, "R": R, "width": width, "score": score}
+
+    def _check(self, cand: dict, tgt: np.ndarray, scn: np.ndarray) -> np.ndarray:
+        """Collision-check the best candidates (in pre-score order); add clearance and enclosure to their scores.
+
+        Returns a bool mask of the collision-free candidates (unchecked ones are False).
+        """
+        cfg = self.config
+        m = cfg.collision_margin
+        n = len(cand["pos"])
+        order = np.argsort(-cand["score"], kind="stable")[: cfg.max_checked]
+        tgt_c = voxel_downsample(tgt, cfg.scene_voxel_size)
+        pts = np.concatenate([tgt_c, scn])
+        is_t = np.zeros(len(pts), dtype=bool)
+        is_t[: len(tgt_c)] = True
+        fd, tip, ft, fb = cfg.finger_depth, cfg.finger_tip, cfg.finger_thickness, cfg.finger_breadth
+        px, py, pz = cfg.palm_size
+        sweep = cfg.approach_sweep
+        keep = np.zeros(n, dtype=bool)
+        enough = 3 * 64
+        checked = 0
+        for s in range(0, len(order), cfg.check_chunk):
+            idx = order[s : s + cfg.check_chunk]
+            R, c, w = cand["R"][idx], cand["pos"][idx], cand["width"][idx]
+            checked += len(idx)
+            # Fingertips and the palm's front corners above the table, at the grasp pose.
+            corners = []
+            for sx in (-1.0, 1.0):
+                for sy in (-1.0, 1.0):
+                    for lx, ly, lz in ((fb / 2, w / 2 + ft, tip), (px / 2, np.full(len(idx), py / 2), -fd)):
+                        loc = np.stack(np.broadcast_arrays(sx * lx, sy * ly, lz), axis=1).astype(np.float64)
+                        corners.append(np.einsum("nj,nj->n", R[:, 2, :], loc) + c[:, 2])
+            above = np.min(np.stack(corners, 1), axis=1) > cfg.max_table_z + m
+            q = (pts[None, :, :] - c[:, None, :]) @ R  # (n, P, 3) grasp-frame points
+            ax, ay, az = np.abs(q[..., 0]), np.abs(q[..., 1]), q[..., 2]
+            half = w[:, None] / 2
+            # Fingers (swept back along the approach), the symmetric pair folded onto +y.
+            qf = np.stack([ax, ay, az], axis=-1)
+            lo_f = np.stack(np.broadcast_arrays(0.0 * half, half, np.full_like(half, -fd - sweep)), -1)
+            hi_f = np.stack(np.broadcast_arrays(np.full_like(half, fb / 2), half + ft, np.full_like(half, tip)), -1)
+            d_f = _box_distance(qf, lo_f, hi_f)
+            lo_p = np.array([0.0, 0.0, -fd - pz - sweep])
+            hi_p = np.array([px / 2, py / 2, -fd])
+            d_p = _box_distance(qf, lo_p, hi_p)
+            between = (ax <= fb / 2 + m) & (ay < half - 1e-4) & (az >= -fd) & (az <= tip + m)
+            d_all = np.minimum(np.where(between, np.inf, d_f), d_p)
+            d_all = np.where(between & ~is_t[None, :], 0.0, d_all)  # another object between the fingers
+            clearance = d_all.min(axis=1)
+            free = above & (clearance > m)
+            zt = np.where(between & is_t[None, :], az, np.inf).min(axis=1)  # target point nearest the palm
+            has_t = np.isfinite(zt)
+            free &= has_t
+            enclosure = np.clip(-np.where(has_t, zt, 0.0), 0.0, cfg.enclosure_cap) / cfg.enclosure_cap
+            cand["score"][idx] += cfg.w_clearance * np.minimum(clearance, cfg.clearance_cap) / cfg.clearance_cap
+            cand["score"][idx] += cfg.w_enclosure * enclosure
+            keep[idx] = free
+            if keep.sum() >= enough:
+                break
+        self.last_info["checked"] = checked
+        return keep
+
+    def _nms(self, cand: dict, idx: np.ndarray, k: int) -> np.ndarray:
+        """Greedy de-duplication of the score-sorted indices; at most k survive."""
+        cfg = self.config
+        cos_a = math.cos(math.radians(cfg.nms_angle_deg))
+        chosen: list[int] = []
+        for i in idx:
+            p, R = cand["pos"][i], cand["R"][i]
+            dup = False
+            for j in chosen:
+                if (
+                    np.linalg.norm(p - cand["pos"][j]) < cfg.nms_distance
+                    and R[:, 2] @ cand["R"][j][:, 2] > cos_a
+                    and abs(R[:, 1] @ cand["R"][j][:, 1]) > cos_a
+                ):
+                    dup = True
+                    break
+            if not dup:
+                chosen.append(int(i))
+                if len(chosen) == k:
+                    break
+        return np.array(chosen, dtype=np.int64)

@@ -1,0 +1,27 @@
+"""The interface every grasp policy implements (observation-only: no simulator imports)."""
+from __future__ import annotations
+
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+
+from activegrasp_env.types import RGBDView
+
+GRASP_ROW = 8
+"""Columns of a grasp row: [x, y, z, qx, qy, qz, qw, width] in the world frame."""
+
+
+@runtime_checkable
+class GraspPolicy(Protocol):
+    """Maps RGB-D observations of a scene to a ranked, fixed-size list of grasps of the target."""
+
+    name: str
+
+    def __call__(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> np.ndarray:
+        """(max_grasps, 8) grasps, best first, NaN rows after the last real grasp."""
+        ...
+
+
+def empty_grasps(max_grasps: int) -> np.ndarray:
+    """All-NaN (max_grasps, 8) array: 'no grasp' (the world classifies it as Invalid)."""
+    return np.full((max_grasps, GRASP_ROW), np.nan)
