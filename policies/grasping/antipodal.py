@@ -49,6 +49,14 @@ class AntipodalConfig:
     """Opening added on each side of the pair (the pair may be at most ``max_width - 2 * this`` wide)."""
     min_pair_distance: float = 0.006
     """Pairs closer than this are rejected (both points on the same surface patch)."""
+    ray_pairs: bool = True
+    """Also make pairs from an anchor and its inward normal ray when no observed partner exists (far side unseen)."""
+    ray_max_normal_tilt_deg: float = 30.0
+    """Ray pairs only from anchors whose normal is within this of horizontal."""
+    ray_slab_halfwidth: float = 0.008
+    """Half-width of the vertical slab around the ray in which target points tell how far the object reaches."""
+    ray_pair_quality: float = 0.4
+    """Antipodality score given to ray pairs (observed pairs score 0..1)."""
     voxel_size: float = 0.004
     """Voxel edge for downsampling the target points."""
     scene_voxel_size: float = 0.006
@@ -278,7 +286,7 @@ class AntipodalGraspPolicy:
         cand = self._frames(tgt, pairs, centroid)
         if len(cand["pos"]) == 0:
             return out
-        keep = self._check(cand, tgt, scn)
+        keep = self._check(cand, tgt, scn, int(max_grasps))
         if not np.any(keep):
             return out
         order = np.argsort(-cand["score"][keep], kind="stable")
@@ -292,7 +300,7 @@ class AntipodalGraspPolicy:
 
     # -- steps ------------------------------------------------------------------------------------------------
     def _sample_pairs(self, pts: np.ndarray, normals: np.ndarray, rng: np.random.Generator):
-        """(anchor index, partner index, quality in [0, 1]) of antipodal pairs."""
+        """(first contacts, second contacts, quality in [0, 1]) of antipodal pairs (observed and ray-cast)."""
         cfg = self.config
         n = len(pts)
         a = rng.choice(n, size=min(n, cfg.num_samples), replace=False)
@@ -311,15 +319,39 @@ class AntipodalGraspPolicy:
         j = np.argmax(qual, axis=1)
         best = qual[np.arange(len(a)), j]
         good = best >= cos_cone
-        ai, ji = a[good], j[good]
-        quality = np.clip((np.minimum(c1, c2)[np.nonzero(good)[0], ji] - cos_cone) / (1 - cos_cone), 0.0, 1.0)
-        return ai, ji, quality
+        quality = np.clip((np.minimum(c1, c2)[np.nonzero(good)[0], j[good]] - cos_cone) / (1 - cos_cone), 0.0, 1.0)
+        p1, p2 = [pts[a[good]]], [pts[j[good]]]
+        quals = [quality]
+        if cfg.ray_pairs:
+            # Anchors without an observed partner: cast the inward normal ray through the object. The far
+            # contact is put where the target's points (within a vertical slab around the ray) end along it:
+            # the far side is often unseen, but the top face shows how far the object reaches.
+            lone = ~good
+            la = a[lone]
+            inward = -normals[la]
+            inward[:, 2] = 0.0
+            hn = np.linalg.norm(inward, axis=1)
+            horiz = hn > math.sin(math.radians(90.0 - cfg.ray_max_normal_tilt_deg))
+            la, inward, hn = la[horiz], inward[horiz], hn[horiz]
+            if len(la):
+                inward /= hn[:, None]
+                lateral = np.cross(inward, np.array([0.0, 0.0, 1.0]))
+                Dl = D[np.nonzero(lone)[0][horiz]]
+                t = np.einsum("ani,ai->an", Dl, inward)
+                lat = np.abs(np.einsum("ani,ai->an", Dl, lateral))
+                inslab = (lat < cfg.ray_slab_halfwidth) & (t > 0) & (t <= max_d + cfg.voxel_size)
+                ext = np.where(inslab, t, -np.inf).max(axis=1)
+                ok = (ext >= cfg.min_pair_distance) & (ext <= max_d)
+                if np.any(ok):
+                    p1.append(pts[la[ok]])
+                    p2.append(pts[la[ok]] + inward[ok] * ext[ok, None])
+                    quals.append(np.full(int(ok.sum()), cfg.ray_pair_quality))
+        return np.concatenate(p1), np.concatenate(p2), np.concatenate(quals)
 
     def _frames(self, pts: np.ndarray, pairs, centroid: np.ndarray) -> dict:
         """Candidate grasps (several approaches and depths per pair) with their pre-scores."""
         cfg = self.config
-        ai, ji, quality = pairs
-        p1, p2 = pts[ai], pts[ji]
+        p1, p2, quality = pairs
         mid = (p1 + p2) / 2
         y = p2 - p1
         d = np.linalg.norm(y, axis=1)
@@ -358,7 +390,20 @@ class AntipodalGraspPolicy:
         width = np.minimum(cfg.max_width, dd + 2 * cfg.width_clearance)
         return {"pos": pos, "R": R, "width": width, "score": score}
 
-    def _check(self, cand: dict, tgt: np.ndarray, scn: np.ndarray) -> np.ndarray:
+    def _above_table(self, R: np.ndarray, c: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """True where the fingertips and the palm's front corners stay above the table at the grasp pose."""
+        cfg = self.config
+        fd, tip, ft, fb = cfg.finger_depth, cfg.finger_tip, cfg.finger_thickness, cfg.finger_breadth
+        px, py, _ = cfg.palm_size
+        low = np.full(len(c), np.inf)
+        for sx in (-1.0, 1.0):
+            for sy in (-1.0, 1.0):
+                for lx, ly, lz in ((fb / 2, w / 2 + ft, tip), (px / 2, np.full(len(c), py / 2), -fd)):
+                    loc = np.stack(np.broadcast_arrays(sx * lx, sy * ly, lz), axis=1).astype(np.float64)
+                    low = np.minimum(low, np.einsum("nj,nj->n", R[:, 2, :], loc) + c[:, 2])
+        return low > cfg.max_table_z + cfg.collision_margin
+
+    def _check(self, cand: dict, tgt: np.ndarray, scn: np.ndarray, max_grasps: int) -> np.ndarray:
         """Collision-check the best candidates (in pre-score order); add clearance and enclosure to their scores.
 
         Returns a bool mask of the collision-free candidates (unchecked ones are False).
@@ -366,7 +411,6 @@ class AntipodalGraspPolicy:
         cfg = self.config
         m = cfg.collision_margin
         n = len(cand["pos"])
-        order = np.argsort(-cand["score"], kind="stable")[: cfg.max_checked]
         tgt_c = voxel_downsample(tgt, cfg.scene_voxel_size)
         pts = np.concatenate([tgt_c, scn])
         is_t = np.zeros(len(pts), dtype=bool)
@@ -375,20 +419,17 @@ class AntipodalGraspPolicy:
         px, py, pz = cfg.palm_size
         sweep = cfg.approach_sweep
         keep = np.zeros(n, dtype=bool)
-        enough = 3 * 64
+        above_all = self._above_table(cand["R"], cand["pos"], cand["width"])
+        order = np.argsort(-cand["score"], kind="stable")
+        order = order[above_all[order]][: cfg.max_checked]
+        enough = max(4 * max_grasps, 32)
+        rej = {"table": int((~above_all).sum()), "collision": 0, "no_target_between": 0}
         checked = 0
         for s in range(0, len(order), cfg.check_chunk):
             idx = order[s : s + cfg.check_chunk]
             R, c, w = cand["R"][idx], cand["pos"][idx], cand["width"][idx]
             checked += len(idx)
-            # Fingertips and the palm's front corners above the table, at the grasp pose.
-            corners = []
-            for sx in (-1.0, 1.0):
-                for sy in (-1.0, 1.0):
-                    for lx, ly, lz in ((fb / 2, w / 2 + ft, tip), (px / 2, np.full(len(idx), py / 2), -fd)):
-                        loc = np.stack(np.broadcast_arrays(sx * lx, sy * ly, lz), axis=1).astype(np.float64)
-                        corners.append(np.einsum("nj,nj->n", R[:, 2, :], loc) + c[:, 2])
-            above = np.min(np.stack(corners, 1), axis=1) > cfg.max_table_z + m
+            above = above_all[idx]
             q = (pts[None, :, :] - c[:, None, :]) @ R  # (n, P, 3) grasp-frame points
             ax, ay, az = np.abs(q[..., 0]), np.abs(q[..., 1]), q[..., 2]
             half = w[:, None] / 2
@@ -412,9 +453,12 @@ class AntipodalGraspPolicy:
             cand["score"][idx] += cfg.w_clearance * np.minimum(clearance, cfg.clearance_cap) / cfg.clearance_cap
             cand["score"][idx] += cfg.w_enclosure * enclosure
             keep[idx] = free
+            rej["collision"] += int((above & (clearance <= m)).sum())
+            rej["no_target_between"] += int((above & (clearance > m) & ~has_t).sum())
             if keep.sum() >= enough:
                 break
         self.last_info["checked"] = checked
+        self.last_info["rejected"] = rej
         return keep
 
     def _nms(self, cand: dict, idx: np.ndarray, k: int) -> np.ndarray:
