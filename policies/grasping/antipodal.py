@@ -61,7 +61,7 @@ class AntipodalConfig:
     """Voxel edge for downsampling the target points."""
     scene_voxel_size: float = 0.006
     """Voxel edge for downsampling the (non-target) scene points used for collision checks."""
-    scene_crop_radius: float = 0.30
+    scene_crop_radius: float = 0.26
     """Scene points farther than this from the target's centroid are ignored."""
     normal_neighbours: int = 12
     """Neighbours used for the PCA normal of each target point."""
@@ -108,7 +108,7 @@ class AntipodalConfig:
     """Score weight of how deep the target reaches between the fingers (toward the palm), up to ``enclosure_cap``."""
     enclosure_cap: float = 0.03
     """Enclosure depth beyond this earns no extra score."""
-    max_checked: int = 1536
+    max_checked: int = 1024
     """At most this many candidates (best pre-score first) are collision-checked per call."""
     check_chunk: int = 128
     """Candidates collision-checked per vectorised batch."""
@@ -412,7 +412,7 @@ class AntipodalGraspPolicy:
         m = cfg.collision_margin
         n = len(cand["pos"])
         tgt_c = voxel_downsample(tgt, cfg.scene_voxel_size)
-        pts = np.concatenate([tgt_c, scn])
+        pts = np.concatenate([tgt_c, scn]).astype(np.float32)  # float32: twice as fast, ample for mm checks
         is_t = np.zeros(len(pts), dtype=bool)
         is_t[: len(tgt_c)] = True
         fd, tip, ft, fb = cfg.finger_depth, cfg.finger_tip, cfg.finger_thickness, cfg.finger_breadth
@@ -427,7 +427,7 @@ class AntipodalGraspPolicy:
         checked = 0
         for s in range(0, len(order), cfg.check_chunk):
             idx = order[s : s + cfg.check_chunk]
-            R, c, w = cand["R"][idx], cand["pos"][idx], cand["width"][idx]
+            R, c, w = cand["R"][idx].astype(np.float32), cand["pos"][idx].astype(np.float32), cand["width"][idx].astype(np.float32)
             checked += len(idx)
             above = above_all[idx]
             q = (pts[None, :, :] - c[:, None, :]) @ R  # (n, P, 3) grasp-frame points
