@@ -33,13 +33,13 @@ class RenderConfig:
 class TrainConfig:
     """How the map is initialised from views and optimised after every added view."""
 
-    train_width: int = 80
+    train_width: int = 128
     """Views are resampled (nearest pixel centre) to this width for training; height keeps the aspect ratio."""
-    init_stride: int = 2
+    init_stride: int = 3
     """Pixel stride (at training resolution) when unprojecting background pixels into new Gaussians."""
     target_init_stride: int = 1
     """Pixel stride for target-mask pixels (denser, so the target gets more Gaussians)."""
-    init_opacity: float = 0.8
+    init_opacity: float = 0.95
     """Opacity of newly created Gaussians."""
     init_scale_factor: float = 0.6
     """New Gaussian scale = factor * stride * depth / f, i.e. a fraction of the unprojected pixel spacing."""
@@ -49,7 +49,7 @@ class TrainConfig:
     """On views after the first, pixels whose rendered accumulated alpha is below this get new Gaussians."""
     new_view_depth_margin: float = 0.02
     """... as do pixels whose observed depth is in front of the rendered depth by more than this (metres)."""
-    steps_per_view: int = 60
+    steps_per_view: int = 40
     """Optimisation steps after each added view (the paper used 1000 on a GPU; see the docs for the CPU choice)."""
     new_view_probability: float = 0.5
     """Probability that a step trains on the newest view (otherwise a uniformly drawn earlier/any view)."""
@@ -71,7 +71,7 @@ class TrainConfig:
     """Weight of the photometric L1 term (on pixels with finite observed depth)."""
     w_ssim: float = 0.0
     """Weight of the (1 - SSIM) term; 0 disables it (it is the costliest term on CPU)."""
-    w_depth: float = 5.0
+    w_depth: float = 50.0
     """Weight of the depth L1 term (metres; on pixels with finite observed depth)."""
     w_semantic: float = 0.2
     """Weight of the semantic BCE between rendered target probability and the target mask."""
@@ -91,8 +91,10 @@ class TrainConfig:
     """Hard cap on the number of Gaussians (new-view initialisation and densification respect it)."""
     seed: int = 0
     """Seed of the map's own random generator (view sampling, splitting)."""
-    num_threads: int = 2
-    """torch threads used during updates (set consistently for bitwise determinism)."""
+    num_threads: int = 1
+    """torch threads used during updates (restored afterwards). 1 by default: on the shared 2-core machine,
+    2 threads were 3-10x SLOWER whenever another process was busy (OpenMP spin-waiting), and about 1.3x
+    faster only when the machine was idle. Results were bitwise identical for 1 and 2 threads in our runs."""
     deterministic: bool = True
     """Run updates under ``torch.use_deterministic_algorithms(True)`` (restored afterwards)."""
 
@@ -101,7 +103,7 @@ class TrainConfig:
 class FisherConfig:
     """Which rendered channels and parameters enter the diagonal Fisher information, and at what resolution."""
 
-    candidate_width: int = 32
+    candidate_width: int = 24
     """Candidate views are rendered at this width (height keeps the aspect ratio) for the Fisher."""
     w_rgb: float = 1.0
     """Weight of each colour channel's squared Jacobian."""
@@ -113,6 +115,8 @@ class FisherConfig:
     """If True, also return the Fisher of log-scales, opacity logits, SH colour and semantic logits (FisherRF)."""
     prior_precision: float = 1e-6
     """lambda of the training-view precision H_D = sum_views diag(J^T J) + lambda * I."""
+    num_threads: int = 1
+    """torch threads used while computing the Fisher (restored afterwards; see TrainConfig.num_threads)."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +131,9 @@ class PointsConfig:
     """DBSCAN neighbourhood radius (metres)."""
     dbscan_min_samples: int = 50
     """DBSCAN core-point neighbour count."""
+    min_cluster_fraction: float = 0.5
+    """Fallback: if the largest cluster holds less than this fraction of the foreground Gaussians (or there is
+    no cluster), min_samples is halved (down to 3) and DBSCAN rerun; every relaxation is reported."""
     background_radius: float = 0.15
     """Background Gaussians are taken within this radius (metres) of the foreground centre."""
     num_points: int = 512

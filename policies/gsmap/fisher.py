@@ -18,6 +18,7 @@ the extra direct term ``w_k dz_k/dmu``.
 """
 from __future__ import annotations
 
+import contextlib
 from typing import Sequence
 
 import numpy as np
@@ -49,7 +50,7 @@ def fisher_diagonal(
             semantic_logits=torch.zeros(vn * n, dtype=dtype),
         )
     use_sem = cfg.w_semantic != 0.0
-    with torch.no_grad():
+    with torch.no_grad(), _threads(cfg.num_threads):
         g = gmap.detach()
         colors = SH_C0 * g.sh0 + 0.5
         sprob = torch.sigmoid(g.semantic_logits)
@@ -114,6 +115,16 @@ def fisher_diagonal(
                     sp = take(sprob, pr.gid)
                     out["semantic_logits"].index_add_(0, idx, cfg.w_semantic * (w * sp * (1.0 - sp)) ** 2)
     return {k: (v.reshape(vn, n, 3) if v.ndim == 2 else v.reshape(vn, n)) for k, v in out.items()}
+
+
+@contextlib.contextmanager
+def _threads(n: int):
+    prev = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(prev)
 
 
 def candidate_cameras(

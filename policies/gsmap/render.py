@@ -64,6 +64,8 @@ class RenderOutput:
     """(V, H, W) composited target probability sum_k w_k p_k."""
     alpha: torch.Tensor
     """(V, H, W) accumulated alpha sum_k w_k."""
+    median_depth: torch.Tensor
+    """(V, H, W) z of the Gaussian at which transmittance crosses 0.5 (inf if it never does); not differentiable."""
 
     def normalized_depth(self, min_alpha: float = 0.5) -> torch.Tensor:
         """(V, H, W) depth / alpha where alpha >= min_alpha, inf elsewhere."""
@@ -267,6 +269,7 @@ def render(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig())
     dep = torch.zeros(p, dtype=dtype)
     sem = torch.zeros(p, dtype=dtype)
     rgb = torch.zeros(p, 3, dtype=dtype)
+    med = torch.full((p,), math.inf, dtype=dtype)
     colors = SH_C0 * gmap.sh0 + 0.5
     sprob = torch.sigmoid(gmap.semantic_logits)
     for _, flat, pr in iter_pairs(gmap, cams, cfg):
@@ -274,7 +277,12 @@ def render(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig())
         dep = dep.index_add(0, pr.pix, pr.w * _take(flat["z"], pr.flat))
         sem = sem.index_add(0, pr.pix, pr.w * _take(sprob, pr.gid))
         rgb = rgb.index_add(0, pr.pix, pr.w[:, None] * _take(colors, pr.gid))
-    return RenderOutput(rgb.reshape(vn, h, w, 3), dep.reshape(vn, h, w), sem.reshape(vn, h, w), acc.reshape(vn, h, w))
+        with torch.no_grad():
+            cross = torch.nonzero((pr.T >= 0.5) & (pr.T * (1.0 - pr.alpha) < 0.5)).squeeze(1)
+            med[_take(pr.pix, cross)] = _take(_take(flat["z"], pr.flat), cross).detach()
+    return RenderOutput(
+        rgb.reshape(vn, h, w, 3), dep.reshape(vn, h, w), sem.reshape(vn, h, w), acc.reshape(vn, h, w), med.reshape(vn, h, w)
+    )
 
 
 def render_view(

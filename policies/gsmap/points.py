@@ -1,0 +1,136 @@
+"""Foreground / background point sets for the grasp model, drawn from the Gaussian map.
+
+The returned points index into the map's ``means`` tensor, so gradients flow from the points back to
+the means: ``GraspPoints.foreground == gmap.means[GraspPoints.foreground_index]``.
+"""
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from .config import PointsConfig
+from .gaussians import GaussianMap
+
+
+@dataclass
+class GraspPoints:
+    """Point sets for the grasp model, with indices back into the map."""
+
+    foreground: torch.Tensor
+    """(P, 3) target points (differentiable w.r.t. the map's means)."""
+    background: torch.Tensor
+    """(Q, 3) surrounding background points (differentiable w.r.t. the map's means); Q = P unless none exist."""
+    foreground_index: torch.Tensor
+    """(P,) long: row of each foreground point in ``gmap.means``."""
+    background_index: torch.Tensor
+    """(Q,) long: row of each background point in ``gmap.means``."""
+    centre: torch.Tensor
+    """(3,) centre (mean) of the kept foreground cluster (detached)."""
+    messages: list[str] = field(default_factory=list)
+    """Human-readable notes about every fallback taken (also issued as warnings)."""
+
+
+def farthest_point_sampling(points: torch.Tensor, k: int) -> torch.Tensor:
+    """Indices of ``k`` points chosen by farthest point sampling, starting at the point nearest the centroid."""
+    n = points.shape[0]
+    if n == 0:
+        raise ValueError("farthest point sampling needs at least one point")
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    with torch.no_grad():
+        p = points.detach().double()
+        cur = int(torch.argmin(((p - p.mean(0)) ** 2).sum(1)))
+        m = min(k, n)
+        out = torch.empty(m, dtype=torch.long)
+        dist = torch.full((n,), float("inf"), dtype=torch.float64)
+        for i in range(m):
+            out[i] = cur
+            dist = torch.minimum(dist, ((p - p[cur]) ** 2).sum(1))
+            cur = int(torch.argmax(dist))  # first maximum: deterministic
+    return out
+
+
+def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes: list[str]) -> torch.Tensor:
+    order = idx[farthest_point_sampling(means[idx], k)]
+    if len(order) < k:
+        notes.append(f"only {len(order)} {what} Gaussians (< {k}); the FPS order is repeated cyclically to fill {k} points")
+        order = order[torch.arange(k) % len(order)]
+    return order
+
+
+def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> GraspPoints:
+    """Foreground (largest DBSCAN cluster of target Gaussians) and nearby background points, FPS to ``num_points``."""
+    from sklearn.cluster import DBSCAN  # local import: keeps `import policies.gsmap` light
+
+    notes: list[str] = []
+    with torch.no_grad():
+        sp = torch.sigmoid(gmap.semantic_logits.detach())
+        op = torch.sigmoid(gmap.opacity_logits.detach())
+        mu = gmap.means.detach()
+        solid = op > cfg.min_opacity
+        fg = torch.nonzero(solid & (sp > cfg.semantic_threshold)).squeeze(1)
+        if len(fg) == 0:
+            raise ValueError(
+                f"no foreground Gaussians (target probability > {cfg.semantic_threshold} and opacity > "
+                f"{cfg.min_opacity}) in a map of {len(gmap)}: is the target visible in any view?"
+            )
+        pts = mu[fg].double().numpy()
+        keep, best = None, None
+        min_samples = cfg.dbscan_min_samples
+        while keep is None and min_samples >= 3:
+            labels = DBSCAN(eps=cfg.dbscan_eps, min_samples=min_samples).fit(pts).labels_
+            if (labels >= 0).any():
+                counts = np.bincount(labels[labels >= 0])
+                cand = np.nonzero(labels == int(np.argmax(counts)))[0]  # ties: lowest label
+                if best is None or len(cand) > len(best):
+                    best = cand
+                if len(cand) >= cfg.min_cluster_fraction * len(fg):
+                    keep = cand
+                    break
+                what = f"its largest cluster holds only {len(cand)} of {len(fg)} foreground Gaussians"
+            else:
+                what = f"it found no cluster among {len(fg)} foreground Gaussians"
+            nxt = min_samples // 2
+            notes.append(
+                f"DBSCAN(eps={cfg.dbscan_eps}, min_samples={min_samples}): {what} (map too sparse for these "
+                f"settings); retrying with min_samples={nxt}" if nxt >= 3 else
+                f"DBSCAN(eps={cfg.dbscan_eps}, min_samples={min_samples}): {what}; giving up relaxing"
+            )
+            min_samples = nxt
+        if keep is None and best is not None:
+            keep = best
+            notes.append(f"keeping the largest DBSCAN cluster found ({len(best)} of {len(fg)} foreground Gaussians)")
+        if keep is None:
+            notes.append(f"no DBSCAN cluster at all; using all {len(fg)} foreground Gaussians")
+            keep = np.arange(len(fg))
+        fg = fg[torch.as_tensor(keep, dtype=torch.long)]
+        centre = mu[fg].mean(0)
+        bg_all = torch.nonzero(solid & (sp <= cfg.semantic_threshold)).squeeze(1)
+        d = (mu[bg_all] - centre).norm(dim=1)
+        bg = bg_all[d <= cfg.background_radius]
+        if len(bg) == 0 and len(bg_all) > 0:
+            near = torch.argsort(d, stable=True)[: cfg.num_points]
+            notes.append(
+                f"no background Gaussian within {cfg.background_radius} m of the target centre; "
+                f"using the {len(near)} nearest ones instead"
+            )
+            bg = bg_all[near]
+        fg_idx = _fps_exact(fg, mu, cfg.num_points, "foreground", notes)
+        if len(bg) > 0:
+            bg_idx = _fps_exact(bg, mu, cfg.num_points, "background", notes)
+        else:
+            notes.append("the map has no background Gaussians; the background set is empty")
+            bg_idx = torch.zeros(0, dtype=torch.long)
+    for n in notes:
+        warnings.warn(n, stacklevel=2)
+    return GraspPoints(
+        foreground=gmap.means.index_select(0, fg_idx),
+        background=gmap.means.index_select(0, bg_idx),
+        foreground_index=fg_idx,
+        background_index=bg_idx,
+        centre=centre,
+        messages=notes,
+    )
