@@ -234,10 +234,10 @@ def matrices_to_quats(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def _box_distance(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Euclidean distance from points q (..., 3) to the axis-aligned box [lo, hi] (0 inside); lo/hi broadcast."""
+def _box_sq_distance(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Squared distance from points q (..., 3) to the axis-aligned box [lo, hi] (0 inside); lo/hi broadcast."""
     gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-    return np.sqrt(np.einsum("...i,...i->...", gap, gap))
+    return np.einsum("...i,...i->...", gap, gap)
 
 
 class AntipodalGraspPolicy:
@@ -437,14 +437,14 @@ class AntipodalGraspPolicy:
             qf = np.stack([ax, ay, az], axis=-1)
             lo_f = np.stack(np.broadcast_arrays(0.0 * half, half, np.full_like(half, -fd - sweep)), -1)
             hi_f = np.stack(np.broadcast_arrays(np.full_like(half, fb / 2), half + ft, np.full_like(half, tip)), -1)
-            d_f = _box_distance(qf, lo_f, hi_f)
+            d_f = _box_sq_distance(qf, lo_f, hi_f)
             lo_p = np.array([0.0, 0.0, -fd - pz - sweep])
             hi_p = np.array([px / 2, py / 2, -fd])
-            d_p = _box_distance(qf, lo_p, hi_p)
+            d_p = _box_sq_distance(qf, lo_p, hi_p)
             between = (ax <= fb / 2 + m) & (ay < half - 1e-4) & (az >= -fd) & (az <= tip + m)
             d_all = np.minimum(np.where(between, np.inf, d_f), d_p)
             d_all = np.where(between & ~is_t[None, :], 0.0, d_all)  # another object between the fingers
-            clearance = d_all.min(axis=1)
+            clearance = np.sqrt(d_all.min(axis=1))  # squared distances until here
             free = above & (clearance > m)
             zt = np.where(between & is_t[None, :], az, np.inf).min(axis=1)  # target point nearest the palm
             has_t = np.isfinite(zt)
