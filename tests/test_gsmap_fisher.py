@@ -74,7 +74,7 @@ def test_fisher_exact_with_cap_and_termination():
     # a stack of near-opaque Gaussians on the axis: the 0.99 cap and early termination are active
     n = 6
     means = torch.tensor([[0.0, 0.0, 0.5 + 0.1 * i] for i in range(n)], dtype=torch.float64)
-    means[:, :2] += torch.tensor([[0.003, -0.002], [0.0, 0.004], [-0.004, 0.0], [0.002, 0.002], [0, 0], [0.001, 0]],
+    means[:, :2] += torch.tensor([[0.0, 0.0], [0.0, 0.004], [-0.004, 0.0], [0.002, 0.002], [0, 0], [0.001, 0]],
                                  dtype=torch.float64)
     g = GaussianMap(
         means=means,
@@ -83,8 +83,14 @@ def test_fisher_exact_with_cap_and_termination():
         sh0=torch.randn(n, 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64),
         semantic_logits=torch.linspace(-2, 2, n, dtype=torch.float64),
     )
-    k = CameraIntrinsics(12, 10, 20.0, 20.0, 6.0, 5.0)
+    k = CameraIntrinsics(12, 10, 20.0, 20.0, 5.5, 4.5)  # the optical axis hits the centre of pixel (5, 4)
     cams = Cameras.from_poses(np.eye(4), k, torch.float64)
+    from policies.gsmap.render import iter_pairs
+
+    (_, _, pr), = list(iter_pairs(g, cams, RenderConfig()))
+    assert (pr.alpha_raw > 0.99).any()  # the cap is active somewhere
+    centre = pr.pix == 4 * 12 + 5
+    assert int(centre.sum()) < n  # early termination dropped Gaussians there
     cfg = FisherConfig(w_rgb=0.7, w_depth=3.0, w_semantic=1.0, all_params=True)
     fast = fisher_diagonal(g, cams, cfg)
     slow = _brute_force(g, cams, cfg, RenderConfig())
