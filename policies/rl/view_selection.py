@@ -67,7 +67,8 @@ def area_downsample(img: np.ndarray, size: int, _cache: dict = {}) -> np.ndarray
     if key not in _cache:
         _cache[key] = (_area_matrix(h, size), _area_matrix(w, size))
     mh, mw = _cache[key]
-    return np.einsum("ih,hw...,jw->ij...", mh, a, mw)
+    rows = (mh @ a.reshape(h, -1)).reshape(size, w, *a.shape[2:])  # (S, W, ...)
+    return np.moveaxis(np.tensordot(mw, rows, axes=([1], [1])), 0, 1)  # (S, S, ...)
 
 
 def _default_grasp_policy() -> GraspPolicyFn:
