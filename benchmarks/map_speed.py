@@ -94,7 +94,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"map update, each later view   : {_fmt(per_view)}   -> N = {len(mapper.map)} Gaussians")
     g = mapper.map.detach()
     k = views[0].intrinsics
-    t1, t128 = [], []
+    import dataclasses
+
+    cfg_all = dataclasses.replace(cfg.fisher, all_params=True)
+    t1, t128, tall = [], [], []
     for _ in range(args.repeats):
         t = time.perf_counter()
         candidate_fisher(g, cands[:1], k, cfg.fisher)
@@ -102,8 +105,12 @@ def main(argv: list[str] | None = None) -> None:
         t = time.perf_counter()
         f = candidate_fisher(g, cands, k, cfg.fisher)
         t128.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        candidate_fisher(g, cands, k, cfg_all)
+        tall.append(time.perf_counter() - t)
     print(f"Fisher (means), 1 candidate   : {_fmt(t1)}")
     print(f"Fisher (means), {len(cands)} candidates: {_fmt(t128)}   -> {tuple(f['means'].shape)}")
+    print(f"Fisher (all params), {len(cands)}  : {_fmt(tall)}")
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     try:
         import psutil
