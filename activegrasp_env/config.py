@@ -91,6 +91,8 @@ class MotionConfig:
     """Distance (m) below which robot and scene are considered in collision (0: touching)."""
     ik_retries: int = 16
     """Initial configurations per IK problem (the current and home configurations plus seeded random ones)."""
+    view_ik_retries: int = 8
+    """Restarts per candidate camera pose when checking many candidate views at once."""
     ik_iterations: int = 60
     """Maximum Gauss-Newton iterations per IK solve."""
     ik_pos_tolerance: float = 1e-3

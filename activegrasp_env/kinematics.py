@@ -79,7 +79,12 @@ class PandaKinematics:
             early_stopping_no_improvement="all",
             enforce_joint_limits=enforce_limits,
         )
-        sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(targets), dtype=torch.float64))
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # many tiny batched ops: threads only add overhead (and fight the simulator)
+        try:
+            sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(targets), dtype=torch.float64))
+        finally:
+            torch.set_num_threads(threads)
         qs = sol.solutions.numpy()  # (N, R, 7)
         conv = sol.converged.numpy().copy()  # (N, R)
         conv &= self.within_limits(qs.reshape(-1, 7)).reshape(conv.shape)

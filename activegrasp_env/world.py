@@ -291,7 +291,7 @@ class World:
         poses = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
         for i, T in enumerate(poses):
             validate_pose(T, f"camera pose {i}")
-        ik = self.kin.ik(poses @ self.camera_from_hand, arm.q())
+        ik = self.kin.ik(poses @ self.camera_from_hand, arm.q(), retries=self.config.motion.view_ik_retries)
         reasons = ["" if ok else "no IK solution within joint limits" for ok in ik.ok]
         idx = np.nonzero(ik.ok)[0]
         for i, hit in zip(idx, arm.collisions(ik.q[idx], self.obstacles, self_check=True)):

@@ -1,0 +1,264 @@
+"""The registered Gymnasium envs on the real simulator: protocol, spaces, determinism, bad input."""
+from __future__ import annotations
+
+import copy
+import pickle
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import activegrasp_env  # noqa: F401  (registers the ids)
+from activegrasp_env.observation import views_from_observation
+from activegrasp_env.scene import Scene
+
+from conftest import top_down_grasp
+
+
+def _equal(a, b) -> bool:
+    """Deep equality of observations/infos holding numpy arrays."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_equal(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(_equal(x, y) for x, y in zip(a, b))
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=True)
+    return a == b
+
+
+@pytest.fixture(scope="module")
+def penv():
+    env = gym.make("ActiveGrasp-Procedural-v0")
+    yield env
+    env.close()
+
+
+def _grasp_rows(env) -> np.ndarray:
+    """A scripted top-down grasp (from the views' target points) as a NaN-padded (16, 8) array."""
+    g = top_down_grasp(env.unwrapped.world)
+    rows = np.full((env.unwrapped.max_grasps, 8), np.nan)
+    rows[0] = [*g.position, *g.quaternion, g.width]
+    return rows
+
+
+def test_import_registers_and_make_works_without_prior_import():
+    code = "import gymnasium as gym; e = gym.make('activegrasp_env:ActiveGrasp-Procedural-v0'); print(e.spec.id); e.close()"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "ActiveGrasp-Procedural-v0" in out.stdout
+    assert "ActiveGrasp-YCB-v0" in gym.registry
+
+
+def test_reset_follows_the_protocol(penv):
+    obs, info = penv.reset(seed=0)
+    env = penv.unwrapped
+    assert penv.observation_space.contains(obs)
+    assert obs["views_taken"] == 2 and obs["views_left"] == 2
+    assert obs["view_valid"].tolist() == [1, 1, 0, 0]
+    assert obs["candidate_poses"].shape == (128, 4, 4)
+    assert 0 < obs["candidate_mask"].sum() <= 128
+    # Candidates: on a sphere of radius 0.3-0.5 m around the *estimated* centroid, looking at it.
+    c = info["centroid_estimate"]
+    assert info["centroid_source"] == "target_mask"
+    d = obs["candidate_poses"][:, :3, 3] - c
+    r = np.linalg.norm(d, axis=1)
+    assert r.min() >= 0.3 - 1e-9 and r.max() <= 0.5 + 1e-9
+    assert np.allclose(np.einsum("ki,ki->k", obs["candidate_poses"][:, :3, 2], -d / r[:, None]), 1.0)
+    # The estimate comes from depth + mask, and lies near the true target.
+    assert np.linalg.norm(c - env.world.target_position()) < 0.04
+    # Observed views are what the camera saw from where it actually was.
+    views = views_from_observation(obs)
+    assert len(views) == 2 and all(v.target_mask.any() for v in views)
+    assert np.allclose(views[1].pose, env.world.camera_pose())
+
+
+def test_view_step_adds_a_view_and_grasp_terminates(penv):
+    obs, _ = penv.reset(seed=1)
+    idx = int(np.flatnonzero(obs["candidate_mask"])[0])
+    obs2, reward, term, trunc, info = penv.step((0, idx))
+    assert info.get("view_taken") and not term and not trunc and reward == 0.0
+    assert obs2["views_taken"] == 3 and obs2["views_left"] == 1 and obs2["candidate_mask"][idx] == 0
+    assert np.allclose(obs2["camera_poses"][2], obs["candidate_poses"][idx], atol=2e-3)
+    obs3, reward, term, trunc, info = penv.step((1, _grasp_rows(penv)))
+    assert term and not trunc
+    assert info["outcome"] in {"success", "drop", "fail", "invalid"}
+    assert reward == (1.0 if info["outcome"] == "success" else 0.0)
+    for key in ("executed_index", "invalid_reason", "camera_path_length", "sim_time", "rejections"):
+        assert key in info
+    with pytest.raises(RuntimeError, match="terminated"):
+        penv.step((0, 0))
+
+
+def test_bad_actions_give_clear_errors(penv):
+    obs, _ = penv.reset(seed=2)
+    with pytest.raises(ValueError, match=r"\[0, 127\]"):
+        penv.step((0, 128))
+    with pytest.raises(ValueError, match=r"\[0, 127\]"):
+        penv.step((0, -1))
+    with pytest.raises(ValueError, match="integer"):
+        penv.step((0, 1.5))
+    with pytest.raises(ValueError, match="integer"):
+        penv.step((0, "3"))
+    with pytest.raises(ValueError, match="kind"):
+        penv.step((2, 0))
+    with pytest.raises(ValueError, match=r"\(N, 8\)"):
+        penv.step((1, np.zeros((3, 7))))
+    # A visited or unreachable view: no motion, flagged in info, budget consumed, never a crash.
+    unreachable = np.flatnonzero(obs["candidate_mask"] == 0)
+    if len(unreachable):
+        pose = penv.unwrapped.world.camera_pose()
+        o, r, term, _, info = penv.step((0, int(unreachable[0])))
+        assert "view_rejected" in info and not term
+        assert np.array_equal(penv.unwrapped.world.camera_pose(), pose)
+        assert o["views_taken"] == 2 and o["views_left"] == 1
+    idx = int(np.flatnonzero(penv.unwrapped._obs["candidate_mask"])[0])
+    penv.step((0, idx))
+    with pytest.raises(RuntimeError, match="budget"):
+        penv.step((0, idx))
+    # Revisiting is flagged, deterministic and harmless (checked before the budget ran out above).
+
+
+def test_revisit_is_flagged(penv):
+    obs, _ = penv.reset(seed=3)
+    idx = int(np.flatnonzero(obs["candidate_mask"])[0])
+    penv.step((0, idx))
+    o, _, _, _, info = penv.step((0, idx))
+    assert info["view_rejected"] == "already visited"
+    assert o["views_taken"] == 3
+
+
+def test_bad_grasp_rows_are_rejected_and_all_rejected_is_invalid(penv):
+    penv.reset(seed=4)
+    rows = np.full((16, 8), np.nan)
+    rows[0] = [0.5, 0.0, 0.1, np.nan, 0, 0, 1, 0.08]
+    rows[1] = [0.5, 0.0, 0.1, 0, 0, 0, 0, 0.08]
+    rows[2] = [0.5, 3.0, 0.1, 1, 0, 0, 0, 0.08]
+    _, reward, term, _, info = penv.step((1, rows))
+    assert term and reward == 0.0 and info["outcome"] == "invalid"
+    assert info["executed_index"] == -1 and "rejected" in info["invalid_reason"]
+    assert "NaN" in info["rejections"][0] and "zero-norm" in info["rejections"][1] and "off the table" in info["rejections"][2]
+    penv.reset(seed=4)
+    _, _, _, _, info = penv.step((1, np.full((16, 8), np.nan)))
+    assert info["outcome"] == "invalid" and info["invalid_reason"] == "no grasp given"
+
+
+def test_step_before_reset_errors():
+    env = gym.make("ActiveGrasp-Procedural-v0")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step((0, 0))
+    env.close()
+    env.close()
+
+
+def _rollout(seed: int, **kwargs):
+    env = gym.make("ActiveGrasp-Procedural-v0", **kwargs)
+    try:
+        o0, i0 = env.reset(seed=seed)
+        idx = int(np.flatnonzero(o0["candidate_mask"])[-1])
+        step1 = env.step((0, idx))
+        step2 = env.step((1, _grasp_rows(env)))
+        return (o0, i0), step1, step2
+    finally:
+        env.close()
+
+
+def test_same_seed_same_actions_identical_everything():
+    a, b = _rollout(5), _rollout(5)
+    assert _equal(a, b)
+    c = _rollout(6)
+    assert not _equal(a[0][0]["rgb"], c[0][0]["rgb"])
+
+
+def test_scene_file_and_target_options(penv, tmp_path):
+    obs, info = penv.reset(seed=7)
+    path = tmp_path / "s.json"
+    Scene.from_dict(info["scene"]).save(path)
+    o1, i1 = penv.reset(seed=0, options={"scene": str(path), "target": 3})
+    assert i1["target_index"] == 3
+    o2, i2 = penv.reset(seed=0, options={"scene": Scene.load(path), "target": 3})
+    assert _equal(o1, o2)
+    with pytest.raises(ValueError, match="out of range"):
+        penv.reset(options={"scene": str(path), "target": 99})
+    with pytest.raises(ValueError, match="unknown reset option"):
+        penv.reset(options={"sceen": str(path)})
+
+
+def test_pickle_copy_and_close_twice():
+    env = gym.make("ActiveGrasp-Procedural-v0", num_candidates=32)
+    try:
+        o, _ = env.reset(seed=8)
+        clone = pickle.loads(pickle.dumps(env.unwrapped))
+        dup = copy.deepcopy(env.unwrapped)
+        for e in (clone, dup):
+            assert e.observation_space == env.observation_space and e.action_space == env.action_space
+            o2, _ = e.reset(seed=8)
+            assert _equal(o, o2)
+            e.close()
+            e.close()
+    finally:
+        env.close()
+        env.close()
+
+
+def test_render_rgb_array():
+    env = gym.make("ActiveGrasp-Procedural-v0", render_mode="rgb_array", num_candidates=16)
+    try:
+        env.reset(seed=0)
+        img = env.render()
+        assert img.dtype == np.uint8 and img.ndim == 3 and img.shape[2] == 3
+        assert img.std() > 5
+    finally:
+        env.close()
+    from activegrasp_env.env import ActiveGraspEnv
+
+    with pytest.raises(ValueError, match="render_mode"):
+        ActiveGraspEnv(render_mode="human")
+
+
+def test_check_env_procedural():
+    env = gym.make("ActiveGrasp-Procedural-v0", num_candidates=16)
+    try:
+        check_env(env.unwrapped)
+    finally:
+        env.close()
+
+
+@pytest.mark.slow
+def test_check_env_ycb(ycb_dir):
+    env = gym.make("ActiveGrasp-YCB-v0", num_candidates=16, object_set_kwargs={"root": ycb_dir})
+    try:
+        check_env(env.unwrapped)
+        obs, info = env.reset(seed=0)
+        assert info["scene"]["object_set"] == "ycb"
+    finally:
+        env.close()
+
+
+def test_ycb_assets_missing_says_how_to_get_them(tmp_path):
+    env = gym.make("ActiveGrasp-YCB-v0", object_set_kwargs={"root": str(tmp_path / "nowhere")})
+    with pytest.raises(FileNotFoundError, match="download ycb"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_async_vector_env_runs_an_episode():
+    # "spawn" (or "forkserver"): a forked child of a process that already ran PyTorch's OpenMP pool hangs.
+    envs = gym.vector.AsyncVectorEnv(
+        [lambda: gym.make("activegrasp_env:ActiveGrasp-Procedural-v0", num_candidates=16)] * 2, context="spawn"
+    )
+    try:
+        obs, infos = envs.reset(seed=[0, 1])
+        assert obs["rgb"].shape[0] == 2
+        idx = [int(np.flatnonzero(obs["candidate_mask"][i])[0]) for i in range(2)]
+        # A batch of OneOf actions is a tuple with one (kind, value) pair per env.
+        obs, r, term, trunc, infos = envs.step(((0, np.int64(idx[0])), (0, np.int64(idx[1]))))
+        assert obs["views_taken"].tolist() == [3, 3]
+        grasps = np.full((2, 16, 8), np.nan)
+        obs, r, term, trunc, infos = envs.step(((1, grasps[0]), (1, grasps[1])))
+        assert term.tolist() == [True, True]
+        assert list(infos["outcome"]) == ["invalid", "invalid"]
+    finally:
+        envs.close()
