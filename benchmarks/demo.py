@@ -1,57 +1,60 @@
-"""The README's demo: build a scene, take the two initial views, grasp, and save the images.
+"""The README's demo: a few full episodes of ActiveGrasp-Procedural-v0 with random next-best views and
+the geometric (antipodal) grasp policy; prints each outcome and saves the views taken as one PNG sheet.
 
-Run: ``python -m benchmarks.demo [--out out/demo] [--seed 0] [--object-set procedural]``
+Run: ``python -m benchmarks.demo [--episodes 3] [--seed 0] [--out out/demo] [--env ActiveGrasp-Procedural-v0]``
 """
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
-from benchmarks.sheets import save_view_sheet
+import activegrasp_env  # noqa: F401  (registers the envs)
+from activegrasp_env.observation import views_from_observation
+from benchmarks.sheets import save_episode_sheet
+from policies.grasping.antipodal import AntipodalGraspPolicy
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Run the demo and print what happened."""
-    from activegrasp_env.config import WorldConfig
-    from activegrasp_env.geometry import matrix_to_quat
-    from activegrasp_env.protocol import ProtocolConfig, initial_view_poses
-    from activegrasp_env.types import Grasp
-    from activegrasp_env.world import World
-
+    """Run the demo episodes and print what happened."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="out/demo")
+    ap.add_argument("--episodes", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--object-set", default="procedural", choices=["procedural", "ycb"])
+    ap.add_argument("--out", default="out/demo")
+    ap.add_argument("--env", default="ActiveGrasp-Procedural-v0")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-
-    with World(WorldConfig(object_set=a.object_set)) as world:
-        scene = world.reset(seed=a.seed)
-        print(f"scene (seed {a.seed}): {len(scene.objects)} objects, target {scene.target_name!r}")
-        scene.save(out / "scene.json")
-        views = []
-        for i, pose in enumerate(initial_view_poses(ProtocolConfig())):
-            rep = world.move_camera_to(pose)
-            print(f"initial view {i}: moved={rep.ok} {rep.reason} path {rep.hand_path_length:.2f} m, {rep.sim_time:.2f} s sim")
-            views.append(world.capture())
-        # A top-down grasp over the observed target points, closing across their narrow side.
-        pts = np.concatenate([v.points_world(v.target_mask) for v in views])
-        if len(pts) < 10:
-            print("the target is not visible in the initial views: no grasp")
-            grasps = []
-        else:
-            _, vecs = np.linalg.eigh(np.cov((pts[:, :2] - pts[:, :2].mean(0)).T))
-            y = np.array([*vecs[:, 0], 0.0])
-            z = np.array([0.0, 0.0, -1.0])
-            R = np.stack([np.cross(y, z), y, z], axis=1)
-            grasps = [Grasp(np.array([*pts[:, :2].mean(0), max(pts[:, 2].max() - 0.02, 0.01)]), matrix_to_quat(R), 0.08)]
-        res = world.execute_grasps(grasps)
-        print(f"grasp: {res.outcome.value} (row {res.executed_index}) {res.reason} {res.rejections}")
-        sheet = save_view_sheet(views, out / "views.png", titles=[f"initial view {i}" for i in range(len(views))])
-        print(f"wrote {sheet} and {out / 'scene.json'}")
+    env = gym.make(a.env)
+    grasp_policy = AntipodalGraspPolicy()
+    rng = np.random.default_rng(a.seed)
+    all_views, titles, outcomes = [], [], []
+    try:
+        for ep in range(a.episodes):
+            t0 = time.perf_counter()
+            obs, info = env.reset(seed=a.seed + ep)
+            print(f"episode {ep}: target {info['target_name']!r}, {info['num_reachable_candidates']} reachable candidate views")
+            while obs["views_left"] > 0 and obs["candidate_mask"].any():
+                idx = int(rng.choice(np.flatnonzero(obs["candidate_mask"])))  # the random view selector
+                obs, _, _, _, step_info = env.step((0, idx))
+                print(f"  view {idx}: {'taken' if step_info.get('view_taken') else step_info.get('view_rejected')}")
+            views = views_from_observation(obs)
+            grasps = grasp_policy(views, max_grasps=env.unwrapped.max_grasps, seed=a.seed + ep)
+            obs, reward, _, _, info = env.step((1, grasps))
+            outcomes.append(info["outcome"])
+            why = f" ({info['invalid_reason']})" if info["invalid_reason"] else ""
+            print(f"  grasp: {info['outcome']}{why}, row {info['executed_index']}, reward {reward:.0f}, "
+                  f"camera path {info['camera_path_length']:.2f} m, {time.perf_counter() - t0:.1f} s wall")
+            all_views.append(views)
+            titles.append(f"episode {ep}: 2 initial + {len(views) - 2} chosen views -> {info['outcome']}")
+    finally:
+        env.close()
+    sheet = save_episode_sheet(all_views, out / "views.png", titles=titles)
+    n_succ = outcomes.count("success")
+    print(f"success rate {n_succ}/{len(outcomes)}; outcomes {outcomes}; views saved to {sheet}")
 
 
 if __name__ == "__main__":

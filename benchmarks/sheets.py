@@ -36,3 +36,27 @@ def save_view_sheet(views: Sequence[RGBDView], path: str | Path, titles: Sequenc
     path.parent.mkdir(parents=True, exist_ok=True)
     Image.fromarray(np.vstack(rows)).save(path)
     return path
+
+
+def save_episode_sheet(episodes: Sequence[Sequence[RGBDView]], path: str | Path, titles: Sequence[str] | None = None) -> Path:
+    """Write one row per episode; each view is a column (RGB with the target tinted, depth below)."""
+    if not episodes or not any(episodes):
+        raise ValueError("no views to draw")
+    cols = max(len(e) for e in episodes)
+    h, w = episodes[0][0].rgb.shape[:2]
+    sheet = np.zeros((len(episodes) * 2 * h, cols * w, 3), np.uint8)
+    for r, views in enumerate(episodes):
+        for c, v in enumerate(views):
+            tint = v.rgb.copy()
+            tint[v.target_mask] = (0.5 * tint[v.target_mask] + [127, 0, 0]).astype(np.uint8)
+            sheet[2 * r * h : (2 * r + 1) * h, c * w : (c + 1) * w] = tint
+            sheet[(2 * r + 1) * h : (2 * r + 2) * h, c * w : (c + 1) * w] = depth_to_rgb(v.depth)
+    img = Image.fromarray(sheet)
+    if titles:
+        draw = ImageDraw.Draw(img)
+        for r, t in enumerate(titles):
+            draw.text((4, 2 * r * h + 4), t, fill=(255, 255, 255))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    img.save(path)
+    return path
