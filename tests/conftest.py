@@ -7,6 +7,14 @@ import numpy as np
 import pytest
 
 
+def pytest_configure(config):
+    """In CI the YCB data must be there: tests that need it must run, not skip."""
+    if os.environ.get("CI"):
+        d = os.environ.get("ACTIVEGRASP_YCB_DIR", "")
+        if not d or not os.path.isdir(d):
+            raise pytest.UsageError(f"CI run without YCB data: ACTIVEGRASP_YCB_DIR={d!r} is not a directory")
+
+
 def pytest_sessionfinish(session, exitstatus):
     """Turn 'no test passed' into a failure, so a skipped or empty suite can never look green."""
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
