@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import torch
 
-from policies.gsmap.config import PointsConfig
 from policies.gsmap.gaussians import GaussianMap
 from policies.gsmap.points import farthest_point_sampling, grasp_points
 

@@ -14,7 +14,7 @@ from activegrasp_env.types import CameraIntrinsics, RGBDView
 
 from .cameras import Cameras, check_view, resample_view
 from .config import MapConfig
-from .gaussians import PARAM_NAMES, GaussianMap, gaussians_from_view
+from .gaussians import GaussianMap, gaussians_from_view
 from .render import RenderOutput, render
 
 
@@ -297,4 +297,4 @@ def build_map(views: Sequence[RGBDView], config: MapConfig = MapConfig()) -> Gau
     return m
 
 
-__all__ = ["GaussianMapper", "UpdateStats", "build_map", "deterministic_torch", "PARAM_NAMES"]
+__all__ = ["GaussianMapper", "UpdateStats", "build_map", "deterministic_torch"]
