@@ -2,8 +2,6 @@
 held-out view (target depth median error <= 1 cm, semantic IoU >= 0.7; PSNR reported)."""
 from __future__ import annotations
 
-import os
-
 import numpy as np
 import pytest
 
@@ -11,17 +9,12 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
-def sim_views():
-    pytest.importorskip("pybullet")
-    ycb = os.environ.get("ACTIVEGRASP_YCB_DIR", "/work/shared/ycb")
-    if not os.path.isdir(ycb):
-        pytest.skip(f"YCB data not found at {ycb} (set ACTIVEGRASP_YCB_DIR)")
-    os.environ.setdefault("ACTIVEGRASP_YCB_DIR", ycb)
+def sim_views(ycb_dir):  # ycb_dir (tests/conftest.py): skips locally when unset, fails in CI
     from activegrasp_env.config import SceneConfig, WorldConfig
     from activegrasp_env.geometry import look_at
     from activegrasp_env.world import World
 
-    world = World(WorldConfig(object_set="ycb", scene=SceneConfig(num_objects=10)))
+    world = World(WorldConfig(object_set="ycb", object_set_kwargs={"root": ycb_dir}, scene=SceneConfig(num_objects=10)))
     try:
         world.reset(seed=0)
         c = np.asarray(world.target_position(), dtype=np.float64)
