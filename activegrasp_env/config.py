@@ -81,8 +81,8 @@ class SceneConfig:
 class MotionConfig:
     """Arm motion: IK, collision checks and joint-space trajectories."""
 
-    max_joint_velocity: float = 1.2
-    """Peak joint speed of planned trajectories, rad/s."""
+    max_joint_velocity: float = 2.0
+    """Peak joint speed of planned trajectories, rad/s (the Panda's limits are 2.175-2.61 rad/s)."""
     min_duration: float = 0.4
     """Shortest duration of a joint trajectory, seconds."""
     check_resolution: float = 0.04

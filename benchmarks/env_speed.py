@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import statistics
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -23,6 +24,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--env", default="ActiveGrasp-Procedural-v0")
     ap.add_argument("--episodes", type=int, default=8)
     ap.add_argument("--seed", type=int, default=100)
+    ap.add_argument("--scenes", default=None, help="directory of fixed scene files (as the benchmark protocol loads them)")
     a = ap.parse_args(argv)
     env = gym.make(a.env)
     policy = AntipodalGraspPolicy()
@@ -30,10 +32,12 @@ def main(argv: list[str] | None = None) -> None:
     t = {"reset": [], "view step": [], "grasp policy": [], "grasp step": [], "episode": []}
     phases = {"scene": [], "initial_views": [], "candidates": []}
     outcomes = []
+    scene_files = sorted(Path(a.scenes).glob("[0-9]*.json")) if a.scenes else []
     env.reset(seed=a.seed - 1)  # warm-up: first-use costs (URDF parsing, caches) are not what we measure
     for ep in range(a.episodes):
         t_ep = time.perf_counter()
-        obs, _ = env.reset(seed=a.seed + ep)
+        opts = {"scene": str(scene_files[ep % len(scene_files)])} if scene_files else None
+        obs, _ = env.reset(seed=a.seed + ep, options=opts)
         t["reset"].append(time.perf_counter() - t_ep)
         for k in phases:
             phases[k].append(env.unwrapped.timings[k])
@@ -50,7 +54,8 @@ def main(argv: list[str] | None = None) -> None:
         t["episode"].append(time.perf_counter() - t_ep)
         outcomes.append(info["outcome"])
     env.close()
-    print(f"{a.env}: {a.episodes} episodes, default settings (256 px, 128 candidates, budget 2)")
+    src = f"scenes from {a.scenes}" if a.scenes else "scenes generated from seeds"
+    print(f"{a.env}: {a.episodes} episodes, default settings (256 px, 128 candidates, budget 2), {src}")
     for k, v in t.items():
         print(f"  {k:<13} median {statistics.median(v):6.2f} s   (min {min(v):.2f}, max {max(v):.2f}, n={len(v)})")
     print("  reset phases: " + ", ".join(f"{k} {statistics.median(v):.2f} s" for k, v in phases.items()))
