@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from activegrasp_env.types import CameraIntrinsics, RGBDView
+from activegrasp_env.geometry import look_at  # noqa: F401  (re-exported for the tests and benchmarks)
 
 
 @dataclass(frozen=True)
@@ -28,20 +29,6 @@ DEFAULT_SPHERES = (
     Sphere((0.10, 0.04, 0.03), 0.03, (0.1, 0.3, 0.85)),
     Sphere((-0.06, -0.09, 0.035), 0.035, (0.2, 0.75, 0.25)),
 )
-
-
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = np.array([0.0, 0.0, 1.0])) -> np.ndarray:
-    """World-from-camera pose (OpenCV: z forward, y down) at ``eye`` looking at ``target``."""
-    z = np.asarray(target, float) - np.asarray(eye, float)
-    z /= np.linalg.norm(z)
-    x = np.cross(z, up)
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, np.array([1.0, 0.0, 0.0]))
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    t = np.eye(4)
-    t[:3, 0], t[:3, 1], t[:3, 2], t[:3, 3] = x, y, z, eye
-    return t
 
 
 def orbit_poses(n: int, radius: float = 0.4, height: float = 0.3, phase: float = 0.0,
