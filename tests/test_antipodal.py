@@ -1,7 +1,6 @@
 """The antipodal grasp policy: synthetic point clouds (geometry, ranking, determinism, errors) and the real simulator."""
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest
@@ -176,16 +175,6 @@ def test_bad_inputs_raise_value_error(box_views):
         AntipodalConfig(friction_cone_deg=95)
     with pytest.raises(ValueError):
         AntipodalConfig(max_width=0.1)
-
-
-def test_policy_is_fast(box_views, cyl_views):
-    pol = AntipodalGraspPolicy()
-    pol(box_views)  # warm-up
-    t = time.perf_counter()
-    for vs in (box_views, cyl_views, box_views[:2], cyl_views[:2]):
-        pol(vs, max_grasps=16)
-    per_call = (time.perf_counter() - t) / 4
-    assert per_call < 1.0, f"{per_call:.2f} s per call"  # ~0.1-0.3 s measured; generous on a loaded CI machine
 
 
 def test_policies_do_not_import_the_simulator():

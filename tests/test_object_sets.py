@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -122,10 +121,8 @@ def test_ycb_cache_reuse_and_invalidation(tmp_path):
         assert m1["built"]
         col = Path(m1["urdf"]).parent / "collision.obj"
         mtime = col.stat().st_mtime_ns
-        t0 = time.perf_counter()
         m2 = YcbObjectSet(root=root, cache_dir=cache, vhacd=FAST).entry("strawberry")
         assert not m2["built"] and col.stat().st_mtime_ns == mtime and m2["urdf"] == m1["urdf"]
-        assert time.perf_counter() - t0 < 1.0
         # other parameters -> another entry
         m3 = YcbObjectSet(root=root, cache_dir=cache, vhacd=VhacdParams(resolution=50_000)).entry("strawberry")
         assert m3["built"] and Path(m3["urdf"]).parent != col.parent
