@@ -16,7 +16,6 @@ from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
 from .config import CameraConfig, SceneConfig, WorldConfig
-from .geometry import look_at
 from .observation import observation_space
 from .protocol import ProtocolConfig, candidate_view_poses, initial_view_poses
 from .scene import Scene

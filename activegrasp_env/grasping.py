@@ -6,7 +6,7 @@ open, approach in a straight line, close with a bounded force, lift, hold; class
 """
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Callable, Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 import pybullet as p
@@ -15,9 +15,6 @@ from .config import GraspConfig, TableConfig
 from .geometry import invert, pose_matrix
 from .gripper import HAND_FROM_GRASP, MAX_WIDTH, Gripper
 from .types import Grasp, GraspResult, Outcome
-
-if TYPE_CHECKING:  # pragma: no cover
-    pass
 
 GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
 

@@ -362,17 +362,9 @@ class World:
             hit = arm.collisions(ik.q[:1], self.obstacles, width=width)[0]
             if hit:
                 return f"pre-grasp configuration collides ({hit})"
-            # Straight-line approach must be followable by the arm.
-            saved = p.saveState(physicsClientId=self.client)
             move = self.move_to_configuration(ik.q[0])
-            if not move.ok and not move.disturbed and move.reason.startswith("every joint-space path"):
-                p.removeState(saved, physicsClientId=self.client)
+            if not move.ok and move.sim_time == 0.0:  # refused before moving: nothing was executed
                 return f"path to the pre-grasp collides ({move.reason})"
-            p.removeState(saved, physicsClientId=self.client)
-            approach, why = arm.cartesian_path(hand_goal)
-            if approach is None:
-                # The arm moved already: the grasp is executed as far as it goes (a real robot would, too).
-                pass
         else:
             hand = self.hand
             for T, what in ((hand_goal, "grasp"), (pre, "pre-grasp")):

@@ -4,15 +4,13 @@ from __future__ import annotations
 import json
 
 import numpy as np
-import pybullet as p
 import pytest
 
 from activegrasp_env.camera import linearize_depth
 from activegrasp_env.config import CameraConfig, WorldConfig
 from activegrasp_env.geometry import look_at, matrix_to_quat, pose_matrix, quat_to_matrix
-from activegrasp_env.kinematics import HOME_Q
 from activegrasp_env.scene import Scene
-from activegrasp_env.types import CameraIntrinsics, Grasp, Outcome
+from activegrasp_env.types import Grasp, Outcome
 from activegrasp_env.world import World
 
 from conftest import top_down_grasp
