@@ -21,7 +21,7 @@ demo: $(STAMP)
 	$(PY) -m benchmarks.demo --out out/demo
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=10
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow"
