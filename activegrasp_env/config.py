@@ -27,6 +27,10 @@ class CameraConfig:
     """Camera position in the ``panda_hand`` frame, metres (beside the fingers, looking along +z)."""
     light_direction: tuple[float, float, float] = (0.4, -0.3, 1.0)
     """Fixed light direction (world frame) for TinyRenderer shading."""
+    body_size: tuple[float, float, float] = (0.03, 0.09, 0.025)
+    """Size (x, y, z in the hand frame), metres, of the camera housing: a box fixed to the hand whose front
+    face is centred on the lens (about a RealSense D435). It takes part in every collision check and in the
+    physics, so no view or grasp can put the camera inside an object or the table."""
 
     def __post_init__(self) -> None:
         if self.width < 256 or self.height < 256:
@@ -35,6 +39,8 @@ class CameraConfig:
             raise ValueError(f"renderer must be one of {RENDERERS}, got {self.renderer!r}")
         if not 0 < self.near < self.far:
             raise ValueError(f"need 0 < near < far, got near={self.near}, far={self.far}")
+        if len(self.body_size) != 3 or min(self.body_size) <= 0:
+            raise ValueError(f"body_size must be three positive lengths (m), got {self.body_size}")
 
 
 @dataclass(frozen=True)
@@ -101,6 +107,13 @@ class MotionConfig:
     """IK orientation tolerance, radians."""
     settle_steps: int = 24
     """Simulation steps after a trajectory ends, for the controller to converge."""
+    limit_margin: float = 0.02
+    """Planned grasp paths stay this far (rad) inside every joint limit, so tracking never runs into one."""
+    max_path_jump: float = 0.25
+    """Largest joint change (rad) allowed between neighbouring 1 cm waypoints of a straight-line path."""
+    view_roll_samples: int = 8
+    """Camera rolls about the optical axis tried per candidate view (evenly spaced, 0 first, then the
+    smallest turns). Roll changes only how the image is rotated, not what it sees; 1 fixes the roll."""
 
 
 @dataclass(frozen=True)
@@ -127,6 +140,16 @@ class GraspConfig:
     """Finger opening (m) above which fingers were pushed past their 8 cm limit: never a grasp."""
     workspace_z: tuple[float, float] = (-0.02, 0.6)
     """Allowed height of the grasp point above the table top, metres (else: pose off the table)."""
+    try_flipped: bool = True
+    """Also plan each row turned by 180 degrees about its approach axis (the same grasp for the symmetric
+    Panda hand, with the wrist camera on the other side) when the row as given is infeasible."""
+    grasp_ik_solutions: int = 4
+    """Distinct IK solutions of the grasp pose tried (closest first) when planning its whole path."""
+    approach_tolerance: float = 0.01
+    """If the hand ends the approach farther than this (m) from the planned grasp pose, execution deviated
+    from the plan and the trial is Invalid (never labelled Fail or Drop)."""
+    lift_tolerance: float = 0.02
+    """The same for the end of the lift, metres."""
 
 
 @dataclass(frozen=True)

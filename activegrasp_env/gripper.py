@@ -15,6 +15,23 @@ MAX_WIDTH = 0.08
 """Maximum opening of the Panda hand, metres."""
 
 
+def link_index(client: int, body: int, link_name: str) -> int:
+    """Index of the link called ``link_name`` in a multibody (-1 for its base); KeyError listing the links if absent."""
+    names = {p.getBodyInfo(body, physicsClientId=client)[0].decode(): -1}
+    for j in range(p.getNumJoints(body, physicsClientId=client)):
+        names[p.getJointInfo(body, j, physicsClientId=client)[12].decode()] = j
+    if link_name not in names:
+        raise KeyError(f"body {body} has no link {link_name!r}; links: {sorted(names)}")
+    return names[link_name]
+
+
+def link_name(client: int, body: int, link: int) -> str:
+    """Name of link ``link`` of a multibody (its base for -1)."""
+    if link < 0:
+        return p.getBodyInfo(body, physicsClientId=client)[0].decode()
+    return p.getJointInfo(body, link, physicsClientId=client)[12].decode()
+
+
 class Gripper:
     """Common interface of a Panda hand in the simulation (on the arm or free-floating)."""
 
@@ -24,6 +41,8 @@ class Gripper:
     """Last commanded (opening, force) of the fingers."""
     hand_link: int
     finger_joints: tuple[int, int]
+    camera_link: int
+    """Link index of the wrist camera's housing (see :mod:`activegrasp_env.urdf`)."""
 
     @property
     def contact_links(self) -> tuple[int, ...]:

@@ -1,44 +1,13 @@
 """A free-floating Panda hand moved by a fixed constraint (VGN-style), for fast grasp labelling."""
 from __future__ import annotations
 
-import tempfile
-import xml.etree.ElementTree as ET
-from hashlib import sha256
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import pybullet as p
 
 from .geometry import matrix_to_pose
-from .gripper import MAX_WIDTH, Gripper
-from .paths import cache_dir, panda_urdf
-
-_HAND_LINKS = {"panda_hand", "panda_leftfinger", "panda_rightfinger", "panda_grasptarget"}
-
-
-def hand_urdf() -> str:
-    """Path of a hand-only URDF cut from pybullet's panda.urdf (written once into the cache)."""
-    src = panda_urdf()
-    text = src.read_text()
-    out = cache_dir() / f"panda_hand_{sha256(text.encode()).hexdigest()[:16]}.urdf"
-    if out.exists():
-        return str(out)
-    root = ET.fromstring(text)
-    robot = ET.Element("robot", name="panda_hand")
-    for el in root:
-        if el.tag == "link" and el.get("name") in _HAND_LINKS:
-            robot.append(el)
-        elif el.tag == "joint" and el.find("parent").get("link") in _HAND_LINKS and el.find("child").get("link") in _HAND_LINKS:
-            robot.append(el)
-    for mesh in robot.iter("mesh"):
-        mesh.set("filename", str(src.parent / mesh.get("filename").replace("package://", "")))
-    # Base inertial frame = link frame, so base poses and constraint frames are the hand frame itself.
-    robot.find("link[@name='panda_hand']/inertial/origin").set("xyz", "0 0 0")
-    with tempfile.NamedTemporaryFile("wb", dir=out.parent, suffix=".tmp", delete=False) as f:
-        ET.ElementTree(robot).write(f)
-    Path(f.name).replace(out)  # atomic: concurrent writers never leave a partial file
-    return str(out)
+from .gripper import MAX_WIDTH, Gripper, link_index
 
 
 class FreeHand(Gripper):
@@ -46,14 +15,14 @@ class FreeHand(Gripper):
 
     PARK = np.array([0.0, 0.0, 2.0])
 
-    def __init__(self, client: int, dt: float, max_force: float = 300.0):
+    def __init__(self, client: int, dt: float, urdf: str, max_force: float = 300.0):
         self.client = client
         self.dt = dt
         self.max_force = max_force
-        self.body = p.loadURDF(hand_urdf(), basePosition=self.PARK.tolist(), physicsClientId=client)
+        self.body = p.loadURDF(urdf, basePosition=self.PARK.tolist(), physicsClientId=client)
         self.hand_link = -1
-        joints = {p.getJointInfo(self.body, j, physicsClientId=client)[1].decode(): j for j in range(p.getNumJoints(self.body, physicsClientId=client))}
-        self.finger_joints = (joints["panda_finger_joint1"], joints["panda_finger_joint2"])
+        self.finger_joints = (link_index(client, self.body, "panda_leftfinger"), link_index(client, self.body, "panda_rightfinger"))
+        self.camera_link = link_index(client, self.body, "wrist_camera")
         for j in self.finger_joints:
             p.changeDynamics(self.body, j, lateralFriction=1.0, spinningFriction=0.002, physicsClientId=client)
         self.constraint = p.createConstraint(

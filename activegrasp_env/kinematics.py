@@ -56,17 +56,53 @@ class PandaKinematics:
         q = np.atleast_2d(q)
         return np.all((q >= self.low - tol) & (q <= self.high + tol), axis=1)
 
-    def ik(self, targets: np.ndarray, q_current: np.ndarray, retries: int | None = None, enforce_limits: bool = True) -> IKResult:
+    def ik(
+        self,
+        targets: np.ndarray,
+        q_current: np.ndarray,
+        retries: int | None = None,
+        enforce_limits: bool = True,
+        limit_margin: float = 0.0,
+    ) -> IKResult:
         """Solve IK for (N, 4, 4) base-from-hand targets; among converged restarts prefer the one closest to q_current.
 
         ``retries`` (default: the configured number) restarts are tried per target: the current configuration,
-        home, then fixed seeded random ones; one restart suffices for short Cartesian steps.
+        home, then fixed seeded random ones; one restart suffices for short Cartesian steps. A solution counts
+        only inside the joint limits shrunk by ``limit_margin`` radians (when ``enforce_limits``).
         """
-        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
-        n = targets.shape[0]
+        qs, conv, q_current = self._solve(targets, q_current, retries, enforce_limits, limit_margin)
+        n = qs.shape[0]
         if n == 0:
             return IKResult(np.zeros((0, 7)), np.zeros(0, dtype=bool))
+        dist = np.abs(qs - q_current).sum(axis=-1)
+        dist[~conv] = np.inf
+        best = np.argmin(dist, axis=1)
+        q = qs[np.arange(n), best]
+        return IKResult(q=q, ok=np.isfinite(dist[np.arange(n), best]))
+
+    def ik_solutions(self, target: np.ndarray, q_current: np.ndarray, limit_margin: float = 0.0, distinct: float = 0.1) -> np.ndarray:
+        """(S, 7) distinct IK solutions of one base-from-hand target, closest to ``q_current`` first (S may be 0).
+
+        Solutions closer than ``distinct`` radians (max over joints) to an earlier one are dropped.
+        """
+        qs, conv, q_current = self._solve(np.asarray(target)[None], q_current, None, True, limit_margin)
+        if qs.shape[0] == 0:
+            return np.zeros((0, 7))
+        sols = qs[0][conv[0]]
+        sols = sols[np.argsort(np.abs(sols - q_current).sum(axis=1), kind="stable")]
+        keep: list[np.ndarray] = []
+        for q in sols:
+            if all(np.abs(q - k).max() > distinct for k in keep):
+                keep.append(q)
+        return np.array(keep).reshape(-1, 7)
+
+    def _solve(self, targets, q_current, retries, enforce_limits, limit_margin):
+        """All restarts' solutions (N, R, 7), their verified convergence (N, R) and the current q."""
+        targets = np.asarray(targets, dtype=np.float64).reshape(-1, 4, 4)
+        n = targets.shape[0]
         q_current = np.asarray(q_current, dtype=np.float64).reshape(7)
+        if n == 0:
+            return np.zeros((0, 1, 7)), np.zeros((0, 1), dtype=bool), q_current
         restarts = np.vstack([q_current, HOME_Q, self._random_restarts])[: retries or self.retries]
         solver = pk.PseudoInverseIK(
             self.chain,
@@ -79,23 +115,27 @@ class PandaKinematics:
             early_stopping_no_improvement="all",
             enforce_joint_limits=enforce_limits,
         )
-        threads = torch.get_num_threads()
-        torch.set_num_threads(1)  # many tiny batched ops: threads only add overhead (and fight the simulator)
-        try:
+        with single_torch_thread():  # many tiny batched ops: threads only add overhead (and fight the simulator)
             sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(targets), dtype=torch.float64))
-        finally:
-            torch.set_num_threads(threads)
         qs = sol.solutions.numpy()  # (N, R, 7)
         conv = sol.converged.numpy().copy()  # (N, R)
-        conv &= self.within_limits(qs.reshape(-1, 7)).reshape(conv.shape)
+        if enforce_limits:
+            conv &= self.within_limits(qs.reshape(-1, 7), tol=-limit_margin).reshape(conv.shape)
         # Verify with our own FK (the solver's flags are per its last iterate).
         T = self.fk(qs.reshape(-1, 7)).reshape(n, -1, 4, 4)
         pos_err = np.linalg.norm(T[..., :3, 3] - targets[:, None, :3, 3], axis=-1)
         rel = np.einsum("nrji,njk->nrik", T[..., :3, :3], targets[:, :3, :3])
         ang = np.arccos(np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
         conv &= (pos_err < 2 * self.pos_tol) & (ang < 2 * self.rot_tol)
-        dist = np.abs(qs - q_current).sum(axis=-1)
-        dist[~conv] = np.inf
-        best = np.argmin(dist, axis=1)
-        q = qs[np.arange(n), best]
-        return IKResult(q=q, ok=np.isfinite(dist[np.arange(n), best]))
+        return qs, conv, q_current
+
+
+@contextlib.contextmanager
+def single_torch_thread():
+    """Run the enclosed torch work on one thread, restoring the previous setting afterwards."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(threads)

@@ -8,15 +8,12 @@ import numpy as np
 import pybullet as p
 
 from .config import MotionConfig
-from .gripper import MAX_WIDTH, Gripper
+from .gripper import MAX_WIDTH, Gripper, link_index, link_name
 from .kinematics import ARM_JOINTS, HOME_Q, PandaKinematics
-from .paths import panda_urdf
 
 HAND_LINK = 8
 FINGER_JOINTS = (9, 10)
 _ARM_FORCES = [87.0] * 4 + [12.0] * 3
-# Links of the hand end that could hit the base links of the arm (self-collision pairs to check).
-_SELF_PAIRS = [(a, b) for a in (6, 7, 8, 9, 10) for b in (0, 1, 2)]
 
 
 @dataclass
@@ -40,12 +37,14 @@ class MotionReport:
 class PandaArm(Gripper):
     """The Panda with a fixed base at the world origin; the ``panda_hand`` is its gripper."""
 
-    def __init__(self, client: int, config: MotionConfig, kinematics: PandaKinematics):
+    def __init__(self, client: int, config: MotionConfig, kinematics: PandaKinematics, urdf: str, dt: float):
         self.client = client
         self.config = config
         self.kin = kinematics
+        self.dt = dt
+        """Physics time step, seconds (the world's); every simulated motion is timed with it."""
         self.body = p.loadURDF(
-            str(panda_urdf()),
+            urdf,
             basePosition=[0, 0, 0],
             useFixedBase=True,
             flags=p.URDF_USE_SELF_COLLISION_EXCLUDE_ALL_PARENTS,
@@ -53,6 +52,13 @@ class PandaArm(Gripper):
         )
         self.hand_link = HAND_LINK
         self.finger_joints = FINGER_JOINTS
+        if link_index(client, self.body, "panda_hand") != HAND_LINK or link_index(client, self.body, "panda_rightfinger") != FINGER_JOINTS[1]:
+            raise RuntimeError(f"unexpected link order in {urdf}: panda_hand / fingers are not links {HAND_LINK} / {FINGER_JOINTS}")
+        self.camera_link = link_index(client, self.body, "wrist_camera")
+        # Links of the hand end (with the camera) that could hit the arm's own links: self-collision pairs.
+        self._self_pairs = [(a, b) for a in (6, 7, 8, 9, 10) for b in (0, 1, 2)] + [(self.camera_link, b) for b in range(6)]
+        self.body_labels: dict[int, str] = {}
+        """Per obstacle body, how collision reasons name it (the world fills it: the table, each object)."""
         self.ignore_links: dict[int, tuple[int, ...]] = {}
         """Per obstacle body, robot links whose contact with it is expected (the base on the table)."""
         for j in FINGER_JOINTS:
@@ -106,12 +112,12 @@ class PandaArm(Gripper):
                     pts = p.getClosestPoints(self.body, b, margin, physicsClientId=self.client)
                     pts = [c for c in pts if c[3] not in self.ignore_links.get(b, ())]
                     if pts:
-                        hit = f"robot link {pts[0][3]} hits body {b}"
+                        hit = f"{self._link(pts[0][3])} hits {self.body_labels.get(b, f'body {b}')}"
                         break
                 if not hit and self_check:
-                    for a, c in _SELF_PAIRS:
+                    for a, c in self._self_pairs:
                         if p.getClosestPoints(self.body, self.body, 0.0, a, c, physicsClientId=self.client):
-                            hit = f"self-collision of links {a} and {c}"
+                            hit = f"self-collision of {self._link(a)} and {self._link(c)}"
                             break
                 out.append(hit)
         finally:
@@ -119,6 +125,10 @@ class PandaArm(Gripper):
             for j, s in zip(joints, saved):
                 p.resetJointState(self.body, j, s[0], s[1], physicsClientId=self.client)
         return out
+
+    def _link(self, link: int) -> str:
+        name = link_name(self.client, self.body, link)
+        return "the camera housing" if link == self.camera_link else f"robot link {link} ({name})"
 
     def interpolate(self, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
         """(M, 7) configurations from q0 to q1 (inclusive) spaced at most ``check_resolution`` apart."""
@@ -183,26 +193,39 @@ class PandaArm(Gripper):
             disturbed=disturbed,
         )
 
-    def cartesian_path(self, goal: np.ndarray, spacing: float = 0.01) -> tuple[np.ndarray | None, str]:
-        """Joint waypoints moving the hand in a straight line (fixed orientation) to ``goal``, or (None, why)."""
-        start = self.hand_pose()
+    def straight_path(self, q_start: np.ndarray, goal: np.ndarray, spacing: float = 0.01) -> tuple[np.ndarray | None, str]:
+        """Joint waypoints from ``q_start`` moving the hand in a straight line (fixed orientation) to ``goal``.
+
+        Planned without moving anything: IK of every waypoint seeded at ``q_start``, inside the joint
+        limits shrunk by ``MotionConfig.limit_margin`` (so tracking never runs into a limit), with no jump
+        between neighbouring waypoints. Returns (path, '') or (None, why).
+        """
+        q_start = np.asarray(q_start, dtype=np.float64).reshape(7)
+        start = self.kin.fk(q_start)[0]
         d = goal[:3, 3] - start[:3, 3]
         n = max(2, int(np.ceil(np.linalg.norm(d) / spacing)) + 1)
-        targets = np.repeat(goal[None], n, axis=0)
+        targets = np.repeat(np.asarray(goal, dtype=np.float64)[None], n, axis=0)
         targets[:, :3, 3] = start[:3, 3] + np.linspace(0, 1, n)[:, None] * d
-        res = self.kin.ik(targets[1:], self.q(), retries=1, enforce_limits=False)
+        res = self.kin.ik(targets[1:], q_start, retries=1, limit_margin=self.config.limit_margin)
         if not res.ok.all():
-            return None, "no IK solution along the straight-line path"
-        path = np.vstack([self.q(), res.q])
-        if np.abs(np.diff(path, axis=0)).max() > 0.25:
-            return None, "IK along the straight-line path jumps between branches"
+            k = int(np.argmin(res.ok))
+            inside = self.kin.ik(targets[1 + k : 2 + k], q_start, retries=1, enforce_limits=False)
+            why = "a joint limit" if inside.ok[0] else "no IK solution"
+            return None, f"{why} after {k * spacing * 100:.0f} cm of the {np.linalg.norm(d) * 100:.0f} cm straight-line path"
+        path = np.vstack([q_start, res.q])
+        jump = np.abs(np.diff(path, axis=0)).max()
+        if jump > self.config.max_path_jump:
+            return None, f"IK along the straight-line path jumps between branches ({jump:.2f} rad)"
         return path, ""
 
-    def move_hand_linear(self, goal: np.ndarray, speed: float, step: Callable[[], None], dt: float = 1 / 240) -> bool:
+    def move_hand_linear(self, goal: np.ndarray, speed: float, step: Callable[[], None]) -> bool:
         """Move the hand in a straight line to a world-from-hand pose at ``speed`` m/s (True if IK allowed it)."""
-        path, _ = self.cartesian_path(goal)
+        path, _ = self.straight_path(self.q(), goal)
         if path is None:
             return False
-        dist = float(np.linalg.norm(goal[:3, 3] - self.hand_pose()[:3, 3]))
-        self.follow(path, step, dt, duration=max(0.2, dist / speed))
+        self.follow_timed(path, float(np.linalg.norm(goal[:3, 3] - self.hand_pose()[:3, 3])) / speed, step)
         return True
+
+    def follow_timed(self, path: np.ndarray, duration: float, step: Callable[[], None]) -> MotionReport:
+        """Track a planned joint path in ``duration`` simulated seconds (at least 0.2 s), stepping with the world's dt."""
+        return self.follow(path, step, self.dt, duration=max(0.2, duration))

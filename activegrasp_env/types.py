@@ -103,7 +103,8 @@ class Outcome(str, enum.Enum):
     FAIL = "fail"
     """A feasible grasp was executed but the gripper never touched the target."""
     INVALID = "invalid"
-    """No grasp was given, or every grasp was rejected by the planner."""
+    """No grasp was given, every grasp was rejected by the planner, or the executed motion deviated from
+    its planned path (the physics never reached the planned grasp, so it is not labelled Fail or Drop)."""
 
 
 @dataclass(frozen=True)
@@ -126,7 +127,8 @@ class GraspResult:
     executed_index: int | None = None
     """Row of the candidate list that was executed, None if none was."""
     reason: str = ""
-    """Why the grasp was Invalid (or other notes)."""
+    """Why this outcome, for every outcome (e.g. "lifted 0.150 m, held by both fingers", "the gripper never
+    touched the target", "every grasp was rejected by the planner", "execution deviated from the plan: ...")."""
     rejections: list[str] = field(default_factory=list)
     """Per rejected candidate, why the planner refused it."""
     sim_time: float = 0.0

@@ -7,7 +7,6 @@ observations and outcomes, whatever the world did before.
 """
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -17,7 +16,7 @@ import pybullet as p
 from .camera import Camera, validate_pose
 from .config import WorldConfig
 from .geometry import invert, pose_matrix
-from .grasping import as_grasps, close_lift_classify, grasp_hand_poses, is_padding, make_result, validate_grasp
+from .grasping import GraspPlan, as_grasps, execute_plan, is_padding, make_result, plan_grasp, validate_grasp
 from .gripper import MAX_WIDTH
 from .hand import FreeHand
 from .kinematics import HOME_Q, PandaKinematics
@@ -25,6 +24,7 @@ from .object_sets import ObjectSet, get_object_set, load_object
 from .robot import MotionReport, PandaArm
 from .scene import Scene, SceneObject
 from .types import Grasp, GraspResult, Outcome, RGBDView
+from .urdf import arm_urdf, hand_urdf
 
 
 @dataclass
@@ -50,6 +50,25 @@ class ViewPlan:
     """(N, 7) the arm configurations (meaningless where not reachable)."""
     reasons: list[str] = field(default_factory=list)
     """Per pose, '' or why it is not reachable."""
+    poses: np.ndarray | None = None
+    """(N, 4, 4) the camera poses the configurations reach: the requested ones turned about their optical
+    axis by ``roll`` (which changes how the image is rotated, not what it sees)."""
+    roll: np.ndarray | None = None
+    """(N,) the roll actually used, radians (0 where the requested pose was reachable as it is)."""
+
+
+def roll_order(samples: int) -> np.ndarray:
+    """Rolls (radians) tried per camera pose: ``samples`` evenly spaced, 0 first, then the smallest turns."""
+    rolls = 2.0 * np.pi * np.arange(samples) / samples
+    rolls = np.where(rolls > np.pi + 1e-9, rolls - 2.0 * np.pi, rolls)
+    return rolls[np.argsort(np.abs(rolls) + 1e-6 * (rolls < 0), kind="stable")]
+
+
+def rolled(world_from_camera: np.ndarray, roll: float) -> np.ndarray:
+    """The camera pose turned by ``roll`` radians about its optical (+z) axis."""
+    Rz = np.eye(4)
+    Rz[0, 0], Rz[0, 1], Rz[1, 0], Rz[1, 1] = np.cos(roll), -np.sin(roll), np.sin(roll), np.cos(roll)
+    return world_from_camera @ Rz
 
 
 class World:
@@ -68,9 +87,14 @@ class World:
         c = self.config.camera
         self.hand_from_camera = pose_matrix(np.array(c.hand_from_camera_xyz), np.array([0.0, 0.0, 0.0, 1.0]))
         self.camera_from_hand = invert(self.hand_from_camera)
+        make_urdf = arm_urdf if self.config.gripper == "arm" else hand_urdf
+        self._urdf = make_urdf(c.hand_from_camera_xyz, c.body_size)  # the robot with the camera housing
+        self.camera = Camera(self.client, c)  # once per world: the EGL plugin is loaded once, unloaded at close
         self._build_count = 0
         self.scene: Scene | None = None
         self.body_ids: list[int] = []
+        self.body_labels: dict[int, str] = {}
+        """How collision reasons name each body: 'the table', 'object 3 (banana)'."""
         self.sim_time = 0.0
         self._build()
 
@@ -91,16 +115,18 @@ class World:
         self.table_id = p.createMultiBody(0, col, vis, centre, physicsClientId=cl)
         p.changeDynamics(self.table_id, -1, lateralFriction=t.lateral_friction, physicsClientId=cl)
         if cfg.gripper == "arm":
-            self.arm: PandaArm | None = PandaArm(cl, cfg.motion, self.kin)
+            self.arm: PandaArm | None = PandaArm(cl, cfg.motion, self.kin, self._urdf, cfg.time_step)
             self.arm.ignore_links[self.table_id] = (-1,)  # the base stands on the table
+            self.arm.body_labels = self.body_labels
             self.hand: FreeHand | None = None
             self.gripper = self.arm
         else:
             self.arm = None
-            self.hand = FreeHand(cl, cfg.time_step)
+            self.hand = FreeHand(cl, cfg.time_step, self._urdf)
             self.gripper = self.hand
-        self.camera = Camera(cl, cfg.camera)
         self.body_ids = []
+        self.body_labels.clear()
+        self.body_labels[self.table_id] = "the table"
         self.scene = None
         self.sim_time = 0.0
         self._build_count += 1
@@ -110,6 +136,7 @@ class World:
             spec = self._spec(o.name, o.scale)
             b = self._load(spec, o.position, o.orientation)
             p.resetBasePositionAndOrientation(b, o.position, o.orientation, physicsClientId=self.client)
+            self.body_labels[b] = f"object {len(self.body_ids)} ({o.name})"
             self.body_ids.append(b)
 
     def _load(self, spec, position, orientation) -> int:
@@ -143,7 +170,7 @@ class World:
         self._build()
         names = self.objects.names()
         placed: list[tuple[int, str, float]] = []
-        drops, t0, settle_time = 0, time.perf_counter(), 0.0
+        drops, settle_time = 0, 0.0
         cx, cy = sc.region_center
         sx, sy = sc.region_size
         while len(placed) < sc.num_objects:
@@ -179,7 +206,6 @@ class World:
             seed=None if isinstance(seed, np.random.Generator) else int(seed),
             meta={"drops": drops, "settle_sim_time": round(settle_time, 3)},
         )
-        self.last_generation_seconds = time.perf_counter() - t0  # wall time: kept out of the (deterministic) scene
         self.load_scene(scene)
         return scene
 
@@ -285,47 +311,85 @@ class World:
         """Bodies the arm must not touch: the table and every object."""
         return [self.table_id, *self.body_ids]
 
-    def plan_views(self, camera_poses: np.ndarray) -> ViewPlan:
-        """Batched IK and final-configuration collision checks for (N, 4, 4) camera poses."""
+    def plan_views(self, camera_poses: np.ndarray, free_roll: bool = True) -> ViewPlan:
+        """Batched IK and final-configuration collision checks (arm and camera housing) for (N, 4, 4) camera poses.
+
+        With ``free_roll`` the roll about each pose's optical axis is free: ``MotionConfig.view_roll_samples``
+        rolls are tried (0 first), and the plan reports the pose and roll actually reachable.
+        """
         arm = self._require_arm()
         poses = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
         for i, T in enumerate(poses):
             validate_pose(T, f"camera pose {i}")
-        ik = self.kin.ik(poses @ self.camera_from_hand, arm.q(), retries=self.config.motion.view_ik_retries)
-        reasons = ["" if ok else "no IK solution within joint limits" for ok in ik.ok]
-        idx = np.nonzero(ik.ok)[0]
-        for i, hit in zip(idx, arm.collisions(ik.q[idx], self.obstacles, self_check=True)):
-            if hit:
-                reasons[i] = f"final configuration in collision ({hit})"
+        n = len(poses)
+        rolls = roll_order(self.config.motion.view_roll_samples if free_roll else 1)
+        q, used = np.zeros((n, 7)), np.zeros(n)
+        reasons = ["no IK solution within joint limits" + (f" for any of {len(rolls)} camera rolls" if len(rolls) > 1 else "")] * n
+        pending = np.arange(n)
+        for batch in (rolls[:1], rolls[1:]):  # the requested roll for all first; other rolls only where needed
+            if len(pending) == 0 or len(batch) == 0:
+                continue
+            targets = np.stack([rolled(poses[i], r) for i in pending for r in batch]) @ self.camera_from_hand
+            ik = self.kin.ik(targets, arm.q(), retries=self.config.motion.view_ik_retries)
+            ok = ik.ok.reshape(len(pending), len(batch))
+            sols = ik.q.reshape(len(pending), len(batch), 7)
+            still = []
+            for row, i in enumerate(pending):
+                hit = ""
+                for col in np.nonzero(ok[row])[0]:
+                    hit = arm.collisions(sols[row, col], self.obstacles, self_check=True)[0]
+                    if not hit:
+                        q[i], used[i], reasons[i] = sols[row, col], batch[col], ""
+                        break
+                if reasons[i]:
+                    if hit:
+                        reasons[i] = f"final configuration in collision ({hit})"
+                    still.append(i)
+            pending = np.array(still, dtype=int)
         reach = np.array([r == "" for r in reasons], dtype=bool)
-        return ViewPlan(reachable=reach, q=ik.q, reasons=reasons)
+        out = np.stack([rolled(T, r) for T, r in zip(poses, used)]) if n else poses.copy()
+        return ViewPlan(reachable=reach, q=q, reasons=reasons, poses=out, roll=used)
 
-    def move_to_configuration(self, q_goal: np.ndarray) -> MotionReport:
-        """Simulate a collision-checked joint-space motion to ``q_goal`` (directly, or through home)."""
+    def plan_transit(self, q_goal: np.ndarray) -> tuple[np.ndarray | None, str]:
+        """A collision-checked joint-space path from the current configuration to ``q_goal`` (direct, or through home)."""
         arm = self._require_arm()
         q_goal = np.asarray(q_goal, dtype=np.float64).reshape(7)
         if not np.all(np.isfinite(q_goal)) or not self.kin.within_limits(q_goal)[0]:
-            return MotionReport(False, "goal configuration is not finite or outside the joint limits")
+            return None, "goal configuration is not finite or outside the joint limits"
         q0 = arm.q()
         candidates = [arm.interpolate(q0, q_goal), np.vstack([arm.interpolate(q0, HOME_Q), arm.interpolate(HOME_Q, q_goal)[1:]])]
         hits = []
         for path in candidates:
             hit = arm.path_collision(path, self.obstacles, width=arm.width())
             if not hit:
-                return arm.follow(path, self._step1, self.config.time_step, watch=self.body_ids)
+                return path, ""
             hits.append(hit)
-        return MotionReport(False, f"every joint-space path collides with the scene: {hits[0]}")
+        return None, f"every joint-space path collides with the scene: {hits[0]}"
 
-    def move_camera_to(self, world_from_camera: np.ndarray) -> MotionReport:
-        """Move the arm so the wrist camera reaches a world-from-camera pose (refused if unreachable or colliding)."""
-        plan = self.plan_views(np.asarray(world_from_camera)[None])
+    def move_to_configuration(self, q_goal: np.ndarray) -> MotionReport:
+        """Simulate a collision-checked joint-space motion to ``q_goal`` (directly, or through home)."""
+        path, why = self.plan_transit(q_goal)
+        if path is None:
+            return MotionReport(False, why)
+        return self.arm.follow(path, self._step1, self.config.time_step, watch=self.body_ids)
+
+    def move_camera_to(self, world_from_camera: np.ndarray, free_roll: bool = True) -> MotionReport:
+        """Move the arm so the wrist camera reaches a world-from-camera pose (refused if unreachable or colliding).
+
+        With ``free_roll`` the camera may reach the pose turned about its optical axis (see :meth:`plan_views`);
+        :meth:`camera_pose` then gives the pose reached.
+        """
+        plan = self.plan_views(np.asarray(world_from_camera)[None], free_roll=free_roll)
         if not plan.reachable[0]:
             return MotionReport(False, f"camera pose not reachable: {plan.reasons[0]}")
         return self.move_to_configuration(plan.q[0])
 
     # -- grasping ---------------------------------------------------------------------------------------------
     def execute_grasps(self, grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> GraspResult:
-        """Execute the first candidate of a ranked list that the planner accepts, and classify the outcome."""
+        """Execute the first row of a ranked list whose whole motion the planner accepts, and classify the outcome.
+
+        See :mod:`activegrasp_env.grasping` for the sequence; ``GraspResult.reason`` says why for every outcome.
+        """
         if self.scene is None:
             raise RuntimeError("no scene loaded: call reset(seed) or load_scene(scene) first")
         cands = [g for g in as_grasps(grasps)]
@@ -337,46 +401,12 @@ class World:
             if is_padding(g):
                 rejections.append("padding row")
                 continue
-            why = validate_grasp(g, self.config.table, self.config.grasp)
-            if not why:
-                why = self._plan_and_run(g)
-                if isinstance(why, tuple):
-                    outcome, details = why
-                    return make_result(outcome, i, details, rejections, self.sim_time - t0)
-            rejections.append(why)
+            plan = validate_grasp(g, self.config.table, self.config.grasp) or plan_grasp(self, g)
+            if isinstance(plan, GraspPlan):
+                outcome, details = execute_plan(self, plan)
+                return make_result(outcome, i, details, rejections, self.sim_time - t0)
+            rejections.append(plan)
         return make_result(Outcome.INVALID, None, {}, rejections, self.sim_time - t0, reason="every grasp was rejected by the planner")
-
-    def _plan_and_run(self, g: Grasp):
-        """Plan one grasp; return a rejection string, or (outcome, details) after executing it."""
-        cfg = self.config.grasp
-        pre, hand_goal = grasp_hand_poses(g, cfg)
-        width = float(min(g.width, MAX_WIDTH))
-        if self.arm is not None:
-            arm = self.arm
-            ik = self.kin.ik(np.stack([pre, hand_goal]), arm.q())
-            if not ik.ok.all():
-                return "no IK solution for the pre-grasp or grasp pose"
-            hit = arm.collisions(ik.q[1:], self.obstacles, width=width)[0]
-            if hit:
-                return f"gripper at the grasp pose collides ({hit})"
-            hit = arm.collisions(ik.q[:1], self.obstacles, width=width)[0]
-            if hit:
-                return f"pre-grasp configuration collides ({hit})"
-            move = self.move_to_configuration(ik.q[0])
-            if not move.ok and move.sim_time == 0.0:  # refused before moving: nothing was executed
-                return f"path to the pre-grasp collides ({move.reason})"
-        else:
-            hand = self.hand
-            for T, what in ((hand_goal, "grasp"), (pre, "pre-grasp")):
-                hand.teleport(T)
-                hand.reset_fingers(width)
-                if any(p.getClosestPoints(hand.body, b, 0.0, physicsClientId=self.client) for b in self.obstacles):
-                    hand.park()
-                    return f"hand at the {what} pose collides with the scene"
-        outcome, details = close_lift_classify(
-            self.client, self.gripper, self.target_id, hand_goal, width, cfg, self._step1, self.config.time_step
-        )
-        return outcome, details
 
     # -- state ------------------------------------------------------------------------------------------------
     def save_state(self) -> WorldState:

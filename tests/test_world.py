@@ -337,17 +337,15 @@ def test_cracker_box_across_its_wide_side_is_not_success(ycb_world):
 
 
 def test_fingers_pushed_past_their_limit_never_count(ycb_dir):
-    """Force a grasp across a 10 cm can (collision check bypassed by starting inside): never Success."""
-    from activegrasp_env.grasping import close_lift_classify, grasp_hand_poses
+    """Force a grasp across a 10 cm can (the planner bypassed: executed as if planned): never Success."""
+    from activegrasp_env.grasping import GraspPlan, execute_plan, grasp_hand_poses, lift_pose
 
     w = World(WorldConfig(object_set="ycb", gripper="free_hand", object_set_kwargs={"root": ycb_dir}))
     try:
         w.single_object_scene("master_chef_can")
         g = top_down_grasp(w, 0.03)
         pre, goal = grasp_hand_poses(g, w.config.grasp)
-        w.hand.teleport(pre)
-        w.hand.reset_fingers(0.08)
-        outcome, details = close_lift_classify(w.client, w.hand, w.target_id, goal, 0.08, w.config.grasp, w._step1, w.config.time_step)
+        outcome, details = execute_plan(w, GraspPlan(pre, goal, lift_pose(goal, w.config.grasp), 0.08))
         assert outcome is not Outcome.SUCCESS
     finally:
         w.close()
