@@ -27,6 +27,14 @@ from .types import Grasp, GraspResult, Outcome, RGBDView
 from .urdf import arm_urdf, hand_urdf
 
 
+EGL_BUILDS_PER_CLIENT = 10
+"""PyBullet's EGL renderer plugin keeps the visual data of every body ever loaded (about 5.6 MB per Panda
+load, even across ``resetSimulation`` and ``removeBody``) and crashes when reloaded into the same client.
+With ``renderer="egl"`` a world therefore moves to a fresh client (and plugin) every this many scene
+builds, which frees that memory. Every scene is built into a fresh simulation anyway, so nothing else
+changes."""
+
+
 @dataclass
 class WorldState:
     """An in-memory snapshot of the simulation (see :meth:`World.save_state`)."""
@@ -89,7 +97,8 @@ class World:
         self.camera_from_hand = invert(self.hand_from_camera)
         make_urdf = arm_urdf if self.config.gripper == "arm" else hand_urdf
         self._urdf = make_urdf(c.hand_from_camera_xyz, c.body_size)  # the robot with the camera housing
-        self.camera = Camera(self.client, c)  # once per world: the EGL plugin is loaded once, unloaded at close
+        self.camera = Camera(self.client, c)  # once per client: the EGL plugin is loaded once, unloaded at close
+        self._builds_on_client = 0
         self._build_count = 0
         self.scene: Scene | None = None
         self.body_ids: list[int] = []
@@ -101,6 +110,9 @@ class World:
     # -- construction ---------------------------------------------------------------------------------------
     def _build(self) -> None:
         """Reset the simulation to an empty table with the gripper at home."""
+        if self.camera.config.renderer == "egl" and self._builds_on_client >= EGL_BUILDS_PER_CLIENT:
+            self._reconnect()
+        self._builds_on_client += 1
         cl, cfg = self.client, self.config
         p.resetSimulation(physicsClientId=cl)
         p.setGravity(0, 0, cfg.gravity, physicsClientId=cl)
@@ -130,6 +142,14 @@ class World:
         self.scene = None
         self.sim_time = 0.0
         self._build_count += 1
+
+    def _reconnect(self) -> None:
+        """A fresh physics client (and EGL plugin) for this world; see :data:`EGL_BUILDS_PER_CLIENT`."""
+        self.camera.close()
+        p.disconnect(physicsClientId=self.client)
+        self.client = p.connect(p.DIRECT)
+        self.camera = Camera(self.client, self.config.camera)
+        self._builds_on_client = 0
 
     def _load_objects(self, objs: Sequence[SceneObject]) -> None:
         for o in objs:
