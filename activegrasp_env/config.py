@@ -111,9 +111,11 @@ class MotionConfig:
     """Planned grasp paths stay this far (rad) inside every joint limit, so tracking never runs into one."""
     max_path_jump: float = 0.25
     """Largest joint change (rad) allowed between neighbouring 1 cm waypoints of a straight-line path."""
-    view_roll_samples: int = 8
+    view_roll_samples: int = 4
     """Camera rolls about the optical axis tried per candidate view (evenly spaced, 0 first, then the
-    smallest turns). Roll changes only how the image is rotated, not what it sees; 1 fixes the roll."""
+    smallest turns). Roll changes only how the image is rotated, not what it sees; 1 fixes the roll.
+    4 (every 90 degrees) reaches nearly all that 8 does at half the extra planning time
+    (``python -m benchmarks.reachability``)."""
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ def scene_rows(object_set: str) -> list[tuple[str, int, int, float, float]]:
     env = gym.make(env_id).unwrapped
     rows = []
     try:
-        for path in sorted((SCENES / object_set).glob("*.json")):
+        for path in sorted((SCENES / object_set).glob("[0-9]*.json")):
             _, info = env.reset(seed=0, options={"scene": path})
             cands = candidate_view_poses(np.asarray(info["centroid_estimate"]), ProtocolConfig(), np.random.default_rng(0))
             t0 = time.perf_counter()
