@@ -25,8 +25,17 @@ class RenderConfig:
     """Early termination: a Gaussian whose inclusion would drop transmittance below this is not composited,
     nor is anything behind it (the rule of the 3DGS CUDA rasteriser)."""
     max_pairs_per_chunk: int = 2_000_000
-    """Memory bound: (pixel, Gaussian) pairs are processed in chunks of image rows holding at most about
-    this many pairs (a chunk holds at least one row)."""
+    """Memory bound of the torch backend: (pixel, Gaussian) pairs are processed in chunks of image rows holding
+    at most about this many pairs (a chunk holds at least one row). The numba backend needs no chunking."""
+    backend: str = "numba"
+    """"numba": the compiled CPU kernels of ``kernel.py`` (forward, backward, Fisher; all cores); "torch": the
+    pure-PyTorch reference implementation of ``render.py`` / ``fisher.py`` (same definition; the tests compare them)."""
+    kernel_threads: int = 0
+    """Threads of the numba kernels (0: all cores, numba's default). Results do not depend on it (bitwise)."""
+
+    def __post_init__(self) -> None:
+        if self.backend not in ("numba", "torch"):
+            raise ValueError(f"backend must be 'numba' or 'torch', got {self.backend!r}")
 
 
 @dataclass(frozen=True)

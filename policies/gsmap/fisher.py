@@ -28,7 +28,7 @@ from activegrasp_env.types import CameraIntrinsics, RGBDView
 
 from .cameras import Cameras, scaled_intrinsics
 from .config import FisherConfig, RenderConfig
-from .gaussians import SH_C0, GaussianMap
+from .gaussians import PARAM_NAMES, SH_C0, GaussianMap
 from .render import iter_pairs
 
 
@@ -38,7 +38,26 @@ def fisher_diagonal(
     cfg: FisherConfig = FisherConfig(),
     render_cfg: RenderConfig = RenderConfig(),
 ) -> dict[str, torch.Tensor]:
-    """Per camera, diag(J^T W J) for the means ((V, N, 3)) and, if ``cfg.all_params``, every other parameter."""
+    """Per camera, diag(J^T W J) for the means ((V, N, 3)) and, if ``cfg.all_params``, every other parameter.
+
+    ``render_cfg.backend`` picks the compiled kernel ("numba", default) or the pure-PyTorch reference ("torch").
+    """
+    if render_cfg.backend == "numba":
+        from .kernel import fisher_numba
+
+        with _threads(cfg.num_threads):
+            f = fisher_numba(gmap, cams, cfg.w_rgb, cfg.w_depth, cfg.w_semantic, render_cfg)
+        return {k: f[k] for k in (PARAM_NAMES if cfg.all_params else ("means",))}
+    return fisher_reference(gmap, cams, cfg, render_cfg)
+
+
+def fisher_reference(
+    gmap: GaussianMap,
+    cams: Cameras,
+    cfg: FisherConfig = FisherConfig(),
+    render_cfg: RenderConfig = RenderConfig(),
+) -> dict[str, torch.Tensor]:
+    """The pure-PyTorch reference of ``fisher_diagonal`` (whatever ``render_cfg.backend`` says)."""
     dtype = gmap.dtype
     n, vn = len(gmap), len(cams)
     out = {"means": torch.zeros(vn * n, 3, dtype=dtype)}

@@ -23,6 +23,9 @@ The renderer, exactly as implemented (the Fisher module differentiates this defi
 
 Memory is bounded by processing image rows (over all views in the batch) in chunks of at most
 ``RenderConfig.max_pairs_per_chunk`` pairs.
+
+This module is the reference implementation (``RenderConfig(backend="torch")``); the default backend
+is the compiled kernel of ``kernel.py`` (same definition; tests compare the two).
 """
 from __future__ import annotations
 
@@ -261,7 +264,20 @@ def check_map(gmap: GaussianMap) -> None:
 
 
 def render(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig()) -> RenderOutput:
-    """Render colour, expected depth, target probability and alpha of ``gmap`` in every camera of ``cams``."""
+    """Render colour, expected depth, target probability and alpha of ``gmap`` in every camera of ``cams``.
+
+    ``cfg.backend`` picks the implementation: "numba" (default; the compiled kernels of ``kernel.py``) or
+    "torch" (this module's pure-PyTorch reference). Both are differentiable and compute the same definition.
+    """
+    if cfg.backend == "numba":
+        from .kernel import render_numba
+
+        return render_numba(gmap, cams, cfg)
+    return render_reference(gmap, cams, cfg)
+
+
+def render_reference(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig()) -> RenderOutput:
+    """The pure-PyTorch reference renderer (whatever ``cfg.backend`` says)."""
     dtype = gmap.dtype
     vn, h, w = len(cams), cams.height, cams.width
     p = vn * h * w

@@ -117,6 +117,10 @@ class GaussianMapper:
 
     def __init__(self, config: MapConfig = MapConfig(), dtype: torch.dtype = torch.float32):
         self.config = config
+        if config.render.backend == "numba":
+            from .kernel import warm_up
+
+            warm_up()  # once per process: loads the compiled kernels (compiles them on a machine's first run)
         self.dtype = dtype
         self.map = GaussianMap.empty(dtype)
         self.views: list[_TrainView] = []
