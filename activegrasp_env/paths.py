@@ -7,6 +7,10 @@ from pathlib import Path
 import pybullet_data
 
 
+CACHE_DIR_ENV = "ACTIVEGRASP_CACHE_DIR"
+"""Environment variable naming the cache directory of derived files (collision hulls, URDFs)."""
+
+
 def pybullet_data_dir() -> Path:
     """The directory of the data files that ship with pybullet."""
     return Path(pybullet_data.getDataPath())
@@ -19,6 +23,6 @@ def panda_urdf() -> Path:
 
 def cache_dir() -> Path:
     """The cache for derived files: ``$ACTIVEGRASP_CACHE_DIR`` or ``~/.cache/activegrasp``."""
-    d = Path(os.environ.get("ACTIVEGRASP_CACHE_DIR", Path.home() / ".cache" / "activegrasp"))
+    d = Path(os.environ.get(CACHE_DIR_ENV) or "~/.cache/activegrasp").expanduser()
     d.mkdir(parents=True, exist_ok=True)
     return d

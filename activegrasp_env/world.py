@@ -20,7 +20,7 @@ from .grasping import GraspPlan, as_grasps, execute_plan, is_padding, make_resul
 from .gripper import MAX_WIDTH
 from .hand import FreeHand
 from .kinematics import HOME_Q, PandaKinematics
-from .object_sets import ObjectSet, get_object_set, load_object
+from .objects import ObjectSet, get_object_set, load_object
 from .robot import MotionReport, PandaArm
 from .scene import Scene, SceneObject
 from .types import Grasp, GraspResult, Outcome, RGBDView

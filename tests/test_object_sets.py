@@ -9,9 +9,10 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from activegrasp_env import object_sets as os_mod
 from activegrasp_env.assets import read_manifest
-from activegrasp_env.object_sets import (
+from activegrasp_env.objects import vhacd as vhacd_mod
+from activegrasp_env.objects import ycb as ycb_mod
+from activegrasp_env.objects import (
     PAPER_OBJECTS, ObjectSpec, ProceduralObjectSet, VhacdParams, YcbAssetsMissingError, YcbObjectSet,
     apply_dynamics, get_object_set, load_object,
 )
@@ -112,8 +113,8 @@ def test_ycb_cache_reuse_and_invalidation(tmp_path):
     # only strawberry is needed for this test: point the set at a one-object manifest view
     full = read_manifest()
     manifest = {k: v for k, v in full.items() if k.startswith("strawberry") or k == "ycb_mass.json"}
-    orig = os_mod.read_manifest
-    os_mod.read_manifest = lambda *a: manifest
+    orig = ycb_mod.read_manifest
+    ycb_mod.read_manifest = lambda *a: manifest
     try:
         cache = tmp_path / "cache"
         s = YcbObjectSet(root=root, cache_dir=cache, vhacd=FAST)
@@ -135,7 +136,7 @@ def test_ycb_cache_reuse_and_invalidation(tmp_path):
         assert m4["built"] and Path(m4["urdf"]).parent not in (col.parent, Path(m3["urdf"]).parent)
         assert not list(cache.rglob("*.tmp*"))
     finally:
-        os_mod.read_manifest = orig
+        ycb_mod.read_manifest = orig
 
 
 @needs_ycb
@@ -227,12 +228,9 @@ def test_procedural_list_and_sampling():
 
 
 def _tool():
-    import importlib.util
-    path = Path(__file__).resolve().parents[1] / "tools" / "make_procedural_list.py"
-    spec = importlib.util.spec_from_file_location("make_procedural_list", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    from activegrasp_env.objects import procedural_list
+
+    return procedural_list
 
 
 def test_procedural_every_object_loads(world):
@@ -288,7 +286,7 @@ def test_ycb_concurrent_builders_do_not_corrupt_the_cache(tmp_path):
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(os_mod._build_entry, YCB_DIR, "strawberry", str(tmp_path), FAST) for _ in range(2)]
+        futs = [ex.submit(vhacd_mod.build_entry, YCB_DIR, "strawberry", str(tmp_path), FAST) for _ in range(2)]
         metas = [f.result() for f in futs]
     assert metas[0]["urdf"] == metas[1]["urdf"]
     col = Path(metas[0]["urdf"]).parent / "collision.obj"

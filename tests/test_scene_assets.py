@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from activegrasp_env.object_sets import get_object_set
+from activegrasp_env.objects import get_object_set
 from activegrasp_env.scene import Scene
 
 SCENES = Path(__file__).resolve().parents[1] / "assets" / "scenes"

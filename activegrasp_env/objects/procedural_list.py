@@ -1,4 +1,3 @@
-#!/usr/bin/env python
 """Write ``activegrasp_env/data/procedural_objects.json``: the pybullet_data objects a Franka hand can hold.
 
 Candidates: the 1000 ``pybullet_data/random_urdfs/NNN/NNN.urdf`` blobs (each an OBJ of a few convex
@@ -15,7 +14,7 @@ Filter, per candidate, in a DIRECT client with a ground plane:
 Mass: ``density`` (300 kg/m^3) x the box volume x 0.5, clipped to [0.02, 0.5] kg.
 Extents stored: mesh vertex box at the scale, identity orientation.
 
-Usage: python tools/make_procedural_list.py [--scale 0.7] [--max-width 0.065] [--out PATH]
+Usage: python -m activegrasp_env.objects.procedural_list [--scale 0.7] [--max-width 0.065] [--out PATH]
 """
 from __future__ import annotations
 
@@ -28,12 +27,13 @@ from pathlib import Path
 
 import numpy as np
 import pybullet as p
-import pybullet_data
 from tqdm import tqdm
 
-DATA = Path(pybullet_data.getDataPath())
-REPO = Path(__file__).resolve().parents[1]
-DEFAULT_OUT = REPO / "activegrasp_env" / "data" / "procedural_objects.json"
+from ..paths import pybullet_data_dir
+from .procedural import PROCEDURAL_LIST_PATH
+
+DATA = pybullet_data_dir()
+DEFAULT_OUT = PROCEDURAL_LIST_PATH
 
 # name suffix -> (urdf relative to pybullet_data, scale, rolling?)
 EXTRAS = {
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
     p.disconnect(client)
     out = {
         "description": "pybullet_data objects that a parallel-jaw gripper with an 8 cm opening can hold; "
-                       "made by tools/make_procedural_list.py",
+                       "made by python -m activegrasp_env.objects.procedural_list",
         "pybullet_version": getattr(p, "__version__", None) or _pybullet_version(),
         "random_urdfs_scale": args.scale,
         "max_rest_width": args.max_width,
