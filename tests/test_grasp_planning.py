@@ -9,10 +9,11 @@ import pytest
 
 from activegrasp_env.config import CameraConfig, WorldConfig
 from activegrasp_env.geometry import look_at, matrix_to_quat
-from activegrasp_env.grasping import GraspPlan, execute_plan, flipped, plan_grasp
+from activegrasp_env.grasp_execution import GraspPlan, execute_plan, flipped, plan_grasp
 from activegrasp_env.scene import Scene
 from activegrasp_env.types import Grasp, Outcome
-from activegrasp_env.world import World, roll_order, rolled
+from activegrasp_env.view_planning import roll_order, rolled
+from activegrasp_env.world import World
 
 from conftest import top_down_grasp
 

@@ -338,7 +338,7 @@ def test_cracker_box_across_its_wide_side_is_not_success(ycb_world):
 
 def test_fingers_pushed_past_their_limit_never_count(ycb_dir):
     """Force a grasp across a 10 cm can (the planner bypassed: executed as if planned): never Success."""
-    from activegrasp_env.grasping import GraspPlan, execute_plan, grasp_hand_poses, lift_pose
+    from activegrasp_env.grasp_execution import GraspPlan, execute_plan, grasp_hand_poses, lift_pose
 
     w = World(WorldConfig(object_set="ycb", gripper="free_hand", object_set_kwargs={"root": ycb_dir}))
     try:

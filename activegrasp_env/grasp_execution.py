@@ -24,9 +24,9 @@ from typing import Callable, Sequence
 import numpy as np
 import pybullet as p
 
-from .config import GraspConfig, TableConfig, WorldConfig
+from .config import GraspConfig, TableConfig
 from .geometry import invert, matrix_to_quat, pose_matrix
-from .gripper import HAND_FROM_GRASP, MAX_WIDTH, Gripper
+from .hand_driver import HAND_FROM_GRASP, MAX_WIDTH, HandDriver
 from .types import Grasp, GraspResult, Outcome
 
 GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
@@ -84,8 +84,8 @@ def grasp_hand_poses(g: Grasp, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray
 class ContactWatch:
     """Records whether the gripper ever touched the target while stepping."""
 
-    def __init__(self, client: int, gripper: Gripper, target: int):
-        self.client, self.gripper, self.target = client, gripper, target
+    def __init__(self, client: int, gripper: HandDriver, target: int):
+        self.client, self.hand_driver, self.target = client, gripper, target
         self.links = set(gripper.contact_links)
         self.touched = False
 
@@ -93,15 +93,15 @@ class ContactWatch:
         """Look at the current contacts once."""
         if self.touched:
             return
-        for c in p.getContactPoints(self.gripper.body, self.target, physicsClientId=self.client):
+        for c in p.getContactPoints(self.hand_driver.body, self.target, physicsClientId=self.client):
             if c[3] in self.links:
                 self.touched = True
                 return
 
     def fingers_in_contact(self) -> bool:
         """True when both fingers touch the target now."""
-        links = {c[3] for c in p.getContactPoints(self.gripper.body, self.target, physicsClientId=self.client)}
-        return all(j in links for j in self.gripper.finger_joints)
+        links = {c[3] for c in p.getContactPoints(self.hand_driver.body, self.target, physicsClientId=self.client)}
+        return all(j in links for j in self.hand_driver.finger_joints)
 
 
 @dataclass
@@ -226,7 +226,7 @@ def _check_hand_sweeps(world, pre: np.ndarray, hand_goal: np.ndarray, top: np.nd
 
 def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
     """Carry out a feasible plan and classify the outcome; details include the reason for every outcome."""
-    cfg, dt, gripper = world.config.grasp, world.config.time_step, world.gripper
+    cfg, dt, gripper = world.config.grasp, world.config.time_step, world.hand_driver
     details: dict = {}
     if world.arm is not None:
         rep = world.arm.follow(plan.transit, world._step1, dt, watch=world.body_ids)
@@ -260,9 +260,9 @@ def _move(world, goal: np.ndarray, path: np.ndarray | None, step: Callable[[], N
     """Straight hand motion at the grasp speed: along the planned joint path (arm) or the constraint (hand)."""
     speed = world.config.grasp.approach_speed
     if path is None:
-        world.gripper.move_hand_linear(goal, speed, step)
+        world.hand_driver.move_hand_linear(goal, speed, step)
     else:
-        world.arm.follow_timed(path, float(np.linalg.norm(goal[:3, 3] - world.gripper.hand_pose()[:3, 3])) / speed, step)
+        world.arm.follow_timed(path, float(np.linalg.norm(goal[:3, 3] - world.hand_driver.hand_pose()[:3, 3])) / speed, step)
 
 
 def _deviation(T: np.ndarray, planned: np.ndarray) -> float:
@@ -272,7 +272,7 @@ def _deviation(T: np.ndarray, planned: np.ndarray) -> float:
 
 def close_lift_classify(
     client: int,
-    gripper: Gripper,
+    gripper: HandDriver,
     target: int,
     top: np.ndarray,
     cfg: GraspConfig,

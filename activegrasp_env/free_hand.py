@@ -7,10 +7,10 @@ import numpy as np
 import pybullet as p
 
 from .geometry import matrix_to_pose
-from .gripper import MAX_WIDTH, Gripper, link_index
+from .hand_driver import MAX_WIDTH, HandDriver, link_index
 
 
-class FreeHand(Gripper):
+class FreeHand(HandDriver):
     """The Panda hand alone; its pose is driven by a fixed constraint to the world."""
 
     PARK = np.array([0.0, 0.0, 2.0])

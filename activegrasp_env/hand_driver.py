@@ -1,6 +1,11 @@
-"""What the arm and the free-floating hand share: the Panda hand's fingers, frames and contacts."""
+"""What the arm and the free-floating hand share: both drive a Panda hand (fingers, frames, contacts).
+
+:class:`HandDriver` is the interface: :class:`~activegrasp_env.arm.PandaArm` moves the hand through its joints,
+:class:`~activegrasp_env.free_hand.FreeHand` through a constraint to the world.
+"""
 from __future__ import annotations
 
+import abc
 from typing import Callable
 
 import numpy as np
@@ -32,8 +37,8 @@ def link_name(client: int, body: int, link: int) -> str:
     return p.getJointInfo(body, link, physicsClientId=client)[12].decode()
 
 
-class Gripper:
-    """Common interface of a Panda hand in the simulation (on the arm or free-floating)."""
+class HandDriver(abc.ABC):
+    """Something that drives the Panda hand in the simulation: the arm, or the free-floating hand's constraint."""
 
     client: int
     body: int
@@ -88,6 +93,6 @@ class Gripper:
             physicsClientId=self.client,
         )
 
+    @abc.abstractmethod
     def move_hand_linear(self, goal: np.ndarray, speed: float, step: Callable[[], None]) -> bool:
         """Move the hand in a straight line to a world-from-hand pose, calling ``step`` every sim step."""
-        raise NotImplementedError

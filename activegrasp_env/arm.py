@@ -8,7 +8,7 @@ import numpy as np
 import pybullet as p
 
 from .config import MotionConfig
-from .gripper import MAX_WIDTH, Gripper, link_index, link_name
+from .hand_driver import MAX_WIDTH, HandDriver, link_index, link_name
 from .kinematics import ARM_JOINTS, HOME_Q, PandaKinematics
 
 HAND_LINK = 8
@@ -34,7 +34,7 @@ class MotionReport:
     """True when the arm touched a scene object during the motion."""
 
 
-class PandaArm(Gripper):
+class PandaArm(HandDriver):
     """The Panda with a fixed base at the world origin; the ``panda_hand`` is its gripper."""
 
     def __init__(self, client: int, config: MotionConfig, kinematics: PandaKinematics, urdf: str, dt: float):
