@@ -84,13 +84,21 @@ class RGBDView:
         valid = np.isfinite(self.depth)
         if mask is not None:
             valid &= mask
-        v, u = np.nonzero(valid)
-        d = self.depth[v, u].astype(np.float64)
-        k = self.intrinsics
-        x = (u + 0.5 - k.cx) / k.fx * d
-        y = (v + 0.5 - k.cy) / k.fy * d
-        pc = np.stack([x, y, d], axis=1)
-        return pc @ self.pose[:3, :3].T + self.pose[:3, 3]
+        return unproject(self.depth, self.intrinsics, self.pose, valid)
+
+
+def unproject(depth: np.ndarray, intrinsics: CameraIntrinsics, pose: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """(M, 3) float64 world points of the pixels where ``valid`` (row-major order), by the module's convention.
+
+    ``depth`` is (H, W) metric z-depth, ``pose`` the OpenCV world-from-camera 4x4; pixel (u, v) with depth d
+    goes to ``d * K^-1 [u + 0.5, v + 0.5, 1]`` in the camera frame. The one unprojection of the project.
+    """
+    v, u = np.nonzero(valid)
+    d = np.asarray(depth)[v, u].astype(np.float64)
+    k = intrinsics
+    pc = np.stack([(u + 0.5 - k.cx) / k.fx * d, (v + 0.5 - k.cy) / k.fy * d, d], axis=1)
+    T = np.asarray(pose, dtype=np.float64)
+    return pc @ T[:3, :3].T + T[:3, 3]
 
 
 class Outcome(str, enum.Enum):

@@ -28,11 +28,12 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from scipy.spatial import cKDTree
 
+from activegrasp_env.geometry import matrices_to_quats
 from activegrasp_env.types import RGBDView
 
-from .base import GRASP_ROW, empty_grasps
+from ..perception.pointcloud import box_sq_distance, estimate_normals, view_points, voxel_downsample
+from .base import GraspPolicy, empty_grasps
 
 
 @dataclass(frozen=True)
@@ -138,109 +139,7 @@ class AntipodalConfig:
             raise ValueError("normal_neighbours must be >= 3")
 
 
-def _views_points(views: Sequence[RGBDView]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Validate the views; (target points, their unit directions to the camera, scene points, camera centres)."""
-    tgt, tdir, scn, cams = [], [], [], []
-    for i, v in enumerate(views):
-        depth = np.asarray(getattr(v, "depth", None))
-        mask = np.asarray(getattr(v, "target_mask", None))
-        pose = np.asarray(getattr(v, "pose", None), dtype=np.float64)
-        k = getattr(v, "intrinsics", None)
-        if depth.ndim != 2:
-            raise ValueError(f"view {i}: depth must be a (H, W) array, got shape {depth.shape}")
-        if mask.shape != depth.shape:
-            raise ValueError(f"view {i}: target_mask shape {mask.shape} differs from depth shape {depth.shape}")
-        if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
-            raise ValueError(f"view {i}: pose must be a finite 4x4 world-from-camera matrix, got shape {pose.shape}")
-        if k is None or (k.height, k.width) != depth.shape:
-            raise ValueError(f"view {i}: intrinsics must describe a {depth.shape[1]}x{depth.shape[0]} image")
-        valid = np.isfinite(depth) & (depth > 0)
-        v_, u_ = np.nonzero(valid)
-        d = depth[v_, u_].astype(np.float64)
-        pc = np.stack([(u_ + 0.5 - k.cx) / k.fx * d, (v_ + 0.5 - k.cy) / k.fy * d, d], axis=1)
-        pw = pc @ pose[:3, :3].T + pose[:3, 3]
-        is_t = mask[v_, u_].astype(bool)
-        cam = pose[:3, 3]
-        tp = pw[is_t]
-        dirs = cam - tp
-        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-        tgt.append(tp)
-        tdir.append(dirs)
-        scn.append(pw[~is_t])
-        cams.append(cam)
-    return np.concatenate(tgt), np.concatenate(tdir), np.concatenate(scn), np.array(cams)
-
-
-def voxel_downsample(points: np.ndarray, voxel: float, extra: np.ndarray | None = None):
-    """Mean of the points (and of ``extra`` rows, e.g. view directions) in each occupied voxel."""
-    if len(points) == 0:
-        return points if extra is None else (points, extra)
-    keys = np.floor(points / voxel).astype(np.int64)
-    keys -= keys.min(axis=0)
-    dims = keys.max(axis=0) + 1
-    flat = (keys[:, 0] * dims[1] + keys[:, 1]) * dims[2] + keys[:, 2]
-    _, inv, counts = np.unique(flat, return_inverse=True, return_counts=True)
-    inv = inv.reshape(-1)
-
-    def mean(a: np.ndarray) -> np.ndarray:
-        out = np.zeros((len(counts), a.shape[1]))
-        np.add.at(out, inv, a)
-        return out / counts[:, None]
-
-    pts = mean(points)
-    if extra is None:
-        return pts
-    return pts, mean(extra)
-
-
-def estimate_normals(points: np.ndarray, view_dirs: np.ndarray, k: int) -> np.ndarray:
-    """(N, 3) unit normals by PCA of the k nearest neighbours, flipped toward ``view_dirs`` (point-to-camera)."""
-    n = len(points)
-    k = min(k, n)
-    _, idx = cKDTree(points).query(points, k=k)
-    idx = np.asarray(idx).reshape(n, k)
-    nb = points[idx] - points[idx].mean(axis=1, keepdims=True)
-    cov = np.einsum("nki,nkj->nij", nb, nb)
-    _, vecs = np.linalg.eigh(cov)
-    normals = vecs[:, :, 0]
-    flip = np.einsum("ni,ni->n", normals, view_dirs) < 0
-    normals[flip] *= -1
-    return normals
-
-
-def matrices_to_quats(R: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (x, y, z, w), w >= 0, of (N, 3, 3) rotation matrices."""
-    R = np.asarray(R, dtype=np.float64)
-    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    # 4*|component|^2 from the diagonal; the largest one is the numerically safe reference.
-    mag = np.stack([1 + m00 - m11 - m22, 1 - m00 + m11 - m22, 1 - m00 - m11 + m22, 1 + m00 + m11 + m22], 1)
-    big = np.argmax(mag, axis=1)
-    d = 2.0 * np.sqrt(np.maximum(mag[np.arange(len(R)), big], 1e-300))  # 4 * |reference component|
-    wx, wy, wz = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
-    xy, xz, yz = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
-    sq = d * d / 4  # 4 * component^2
-    rows = {
-        0: (sq, xy, xz, wx),
-        1: (xy, sq, yz, wy),
-        2: (xz, yz, sq, wz),
-        3: (wx, wy, wz, sq),
-    }
-    q = np.empty((len(R), 4))
-    for b, cols in rows.items():
-        i = big == b
-        q[i] = np.stack([c[i] for c in cols], 1) / d[i, None]
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q[q[:, 3] < 0] *= -1
-    return q
-
-
-def _box_sq_distance(q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """Squared distance from points q (..., 3) to the axis-aligned box [lo, hi] (0 inside); lo/hi broadcast."""
-    gap = np.maximum(np.maximum(lo - q, q - hi), 0.0)
-    return np.einsum("...i,...i->...", gap, gap)
-
-
-class AntipodalGraspPolicy:
+class AntipodalGraspPolicy(GraspPolicy):
     """Antipodal grasps on the fused target points of one or more RGB-D views (see the module docstring)."""
 
     name = "antipodal"
@@ -267,7 +166,7 @@ class AntipodalGraspPolicy:
             return out
         cfg = self.config
         rng = np.random.default_rng(cfg.seed if seed is None else seed)
-        tgt, tdir, scn, _ = _views_points(views)
+        tgt, tdir, scn, _ = view_points(views)
         if len(tgt) < cfg.normal_neighbours:
             return out
         tgt, tdir = voxel_downsample(tgt, cfg.voxel_size, tdir)
@@ -437,10 +336,10 @@ class AntipodalGraspPolicy:
             qf = np.stack([ax, ay, az], axis=-1)
             lo_f = np.stack(np.broadcast_arrays(0.0 * half, half, np.full_like(half, -fd - sweep)), -1)
             hi_f = np.stack(np.broadcast_arrays(np.full_like(half, fb / 2), half + ft, np.full_like(half, tip)), -1)
-            d_f = _box_sq_distance(qf, lo_f, hi_f)
+            d_f = box_sq_distance(qf, lo_f, hi_f)
             lo_p = np.array([0.0, 0.0, -fd - pz - sweep])
             hi_p = np.array([px / 2, py / 2, -fd])
-            d_p = _box_sq_distance(qf, lo_p, hi_p)
+            d_p = box_sq_distance(qf, lo_p, hi_p)
             between = (ax <= fb / 2 + m) & (ay < half - 1e-4) & (az >= -fd) & (az <= tip + m)
             d_all = np.minimum(np.where(between, np.inf, d_f), d_p)
             d_all = np.where(between & ~is_t[None, :], 0.0, d_all)  # another object between the fingers

@@ -1,7 +1,8 @@
 """The interface every grasp policy implements (observation-only: no simulator imports)."""
 from __future__ import annotations
 
-from typing import Protocol, Sequence, runtime_checkable
+import abc
+from typing import Sequence
 
 import numpy as np
 
@@ -11,15 +12,14 @@ GRASP_ROW = 8
 """Columns of a grasp row: [x, y, z, qx, qy, qz, qw, width] in the world frame."""
 
 
-@runtime_checkable
-class GraspPolicy(Protocol):
+class GraspPolicy(abc.ABC):
     """Maps RGB-D observations of a scene to a ranked, fixed-size list of grasps of the target."""
 
-    name: str
+    name: str = ""
 
+    @abc.abstractmethod
     def __call__(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> np.ndarray:
         """(max_grasps, 8) grasps, best first, NaN rows after the last real grasp."""
-        ...
 
 
 def empty_grasps(max_grasps: int) -> np.ndarray:

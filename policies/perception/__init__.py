@@ -1,0 +1,1 @@
+"""Perception: what the policies build from observations (point clouds; the Gaussian map lives in policies.gsmap)."""
