@@ -108,7 +108,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         world = self.world
         scene = options.get("scene")
         if scene is not None:
-            scene = scene if isinstance(scene, Scene) else Scene.load(Path(scene))
+            scene = scene if isinstance(scene, Scene) else Scene.from_dict(scene) if isinstance(scene, dict) else Scene.load(Path(scene))
             world.load_scene(scene)
         else:
             scene = world.generate_scene(int(self.np_random.integers(2**31 - 1)))

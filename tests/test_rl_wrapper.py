@@ -190,7 +190,7 @@ def test_determinism_with_seed(base_env, scenes):
 
 
 def test_scenes_cycle_seeded(base_env, scenes):
-    w = ViewSelectionEnv(base_env, grasp_policy=NoGraspPolicy(), scenes=[s.to_dict() for s in scenes])
+    w = ViewSelectionEnv(base_env, grasp_policy=NoGraspPolicy(), scenes=list(scenes))
 
     def order(seed, n=6):
         names = []
@@ -201,11 +201,11 @@ def test_scenes_cycle_seeded(base_env, scenes):
 
     o1, o2 = order(5), order(5)
     assert o1 == o2
-    seeds = sorted(s.seed for s in scenes)
+    seeds = sorted(s["seed"] for s in scenes)
     assert sorted(o1[:3]) == seeds and sorted(o1[3:]) == seeds  # each pass visits every scene once
     # an explicit scene option overrides the cycle
     _, info = w.reset(options={"scene": scenes[1]})
-    assert info["scene"]["seed"] == scenes[1].seed
+    assert info["scene"]["seed"] == scenes[1]["seed"]
 
 
 # -- reward and info passthrough with the default (antipodal) grasp policy ------------------------------------
