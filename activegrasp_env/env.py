@@ -1,11 +1,14 @@
 """``ActiveGrasp-*-v0``: one episode = one trial of the paper's protocol, as a Gymnasium environment.
 
 reset -> the two fixed initial views; up to ``view_budget`` view actions (an index into the candidate
-views); then a grasp action (a ranked, NaN-padded list of grasps), which terminates the episode.
-See the README for the observation and action tables.
+views); then a grasp action (a ranked, NaN-padded list of grasps), which terminates the episode. A view
+action once the budget is spent also terminates it, as Invalid (reward 0): every action inside
+``action_space`` is legal, so an episode lasts at most ``view_budget + 1`` steps.
+See the README for the observation and action tables and the ``info`` keys.
 """
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -15,18 +18,89 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from .config import CameraConfig, SceneConfig, WorldConfig
-from .observation import observation_space
+from .config import GRIPPERS, RENDERERS, CameraConfig, SceneConfig, WorldConfig
+from .objects import OBJECT_SETS
+from .observation import observation_space, workspace_bounds
 from .protocol import ProtocolConfig, candidate_view_poses, initial_view_poses
-from .scene import Scene
+from .scene import Scene, ScenePool, shipped_pool_dir
 from .types import Outcome, RGBDView
 
 GRASP_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw", "width")
 VIEW, GRASP = 0, 1
+SCENE_SOURCES = ("auto", "pool", "generate")
+"""Where a reset without a ``scene`` option gets its scene (see :class:`ActiveGraspEnv`)."""
+MIN_IMAGE_SIZE = 256
+"""Smallest image side the camera renders (``CameraConfig``)."""
+MAX_EPISODE_STEPS = 129
+"""``max_episode_steps`` of the registered ids: room for a view budget of up to 128 (the default number of
+candidates) plus the grasp. The env ends every episode by itself within ``view_budget + 1`` steps, so the
+TimeLimit wrapper never cuts a protocol episode short unless ``view_budget > 128`` (then pass
+``max_episode_steps=view_budget + 1`` to ``gym.make``)."""
+BUDGET_SPENT_REASON = "view requested after the view budget was spent"
+"""``outcome_reason`` of an episode ended by a view action when no view was left."""
+OUTCOME_DEFINITIONS = {
+    Outcome.SUCCESS: "target lifted and held by both fingers",
+    Outcome.DROP: "the gripper touched the target but did not hold it",
+    Outcome.FAIL: "the gripper never touched the target",
+    Outcome.INVALID: "no grasp was executed",
+}
+"""``outcome_reason`` when the grasp executor gives no reason of its own: the outcome's definition."""
+
+
+def _int_arg(name: str, value, low: int, high: int | None = None) -> int:
+    """``value`` as an int in [low, high]; otherwise ValueError naming the argument and its allowed values."""
+    allowed = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{name} must be {allowed}, got {value}")
+    return int(value)
+
+
+def _image_size_arg(image_size) -> tuple[int, int]:
+    """``image_size`` as (width, height); ValueError naming ``image_size`` and the allowed values otherwise."""
+    allowed = f"an int >= {MIN_IMAGE_SIZE} or a (width, height) pair of ints >= {MIN_IMAGE_SIZE} (the camera's smallest resolution)"
+    if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, (bool, np.bool_)):
+        size = (int(image_size), int(image_size))
+    elif (
+        isinstance(image_size, (tuple, list))
+        and len(image_size) == 2
+        and all(isinstance(s, (int, np.integer)) and not isinstance(s, (bool, np.bool_)) for s in image_size)
+    ):
+        size = (int(image_size[0]), int(image_size[1]))
+    else:
+        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
+    if min(size) < MIN_IMAGE_SIZE:
+        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
+    return size
 
 
 class ActiveGraspEnv(gym.Env, EzPickle):
-    """Active grasping in clutter with a Franka Panda and a wrist RGB-D camera (see module docstring)."""
+    """Active grasping in clutter with a Franka Panda and a wrist RGB-D camera (see module docstring).
+
+    Parameters (every argument error names the argument and its allowed values):
+
+    * ``object_set``: ``"procedural"`` (objects shipped with pybullet) or ``"ycb"`` (needs the YCB data).
+    * ``num_objects``: objects per generated scene, >= 1.
+    * ``num_initial_views``: 1 or 2 of the protocol's fixed initial views.
+    * ``view_budget``: view actions allowed before the grasp, >= 0.
+    * ``num_candidates``: candidate views offered per episode, >= 1.
+    * ``image_size``: side (or ``(width, height)``) of the rendered images, >= 256.
+    * ``renderer``: ``"tiny"`` (CPU, deterministic) or ``"egl"``.
+    * ``max_grasps``: rows of the grasp action (the ranked list), >= 1; more rows are refused.
+    * ``view_cost``: reward subtracted per view step (finite).
+    * ``gripper``: ``"arm"`` (the wrist camera rides on the arm, so the env needs it).
+    * ``object_set_kwargs``: extra arguments of the object set (e.g. ``{"root": ycb_dir}``).
+    * ``render_mode``: None or ``"rgb_array"`` (a third-person image).
+    * ``scene_source``: where a reset without a ``scene`` option gets its scene. ``"pool"``: a scene of the
+      shipped pool of pre-generated scenes (``assets/scenes/pool/<set>``), its index drawn from the env's
+      seeded ``np_random`` (fast: a YCB scene loads in ~0.15 s where generating it takes ~2.5 s);
+      ``"generate"``: drop and settle a new scene from a seed drawn from ``np_random`` (unlimited
+      variety); ``"auto"`` (default): the pool when it fits the settings (same object set and
+      ``num_objects``, every object available), else generation. ``info["scene_source"]`` says which.
+    * ``scene_pool``: directory of another scene pool (with an ``index.json``, as written by
+      ``python -m benchmarks.make_scenes``); default: the shipped pool of ``object_set``.
+    """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
@@ -44,21 +118,37 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         gripper: str = "arm",
         object_set_kwargs: dict | None = None,
         render_mode: str | None = None,
+        scene_source: str = "auto",
+        scene_pool: str | Path | None = None,
     ):
         EzPickle.__init__(
             self, object_set, num_objects, num_initial_views, view_budget, num_candidates, image_size,
-            renderer, max_grasps, view_cost, gripper, object_set_kwargs, render_mode,
+            renderer, max_grasps, view_cost, gripper, object_set_kwargs, render_mode, scene_source, scene_pool,
         )
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if not 1 <= num_initial_views <= 2:
-            raise ValueError(f"num_initial_views must be 1 or 2 (the protocol's fixed views), got {num_initial_views}")
-        if view_budget < 0 or max_grasps < 1 or num_candidates < 1:
-            raise ValueError("need view_budget >= 0, max_grasps >= 1 and num_candidates >= 1")
-        w, h = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
+        if object_set not in OBJECT_SETS:
+            raise ValueError(f"object_set must be one of {OBJECT_SETS}, got {object_set!r}")
+        if renderer not in RENDERERS:
+            raise ValueError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
+        if gripper != "arm":
+            hint = " ('free_hand' has no arm to carry the wrist camera; use World(WorldConfig(gripper='free_hand')) directly)"
+            raise ValueError(f"gripper must be 'arm' for the env, got {gripper!r}" + (hint if gripper in GRIPPERS else ""))
+        if scene_source not in SCENE_SOURCES:
+            raise ValueError(f"scene_source must be one of {SCENE_SOURCES}, got {scene_source!r}")
+        num_objects = _int_arg("num_objects", num_objects, 1)
+        num_initial_views = _int_arg("num_initial_views", num_initial_views, 1, 2)
+        view_budget = _int_arg("view_budget", view_budget, 0)
+        num_candidates = _int_arg("num_candidates", num_candidates, 1)
+        max_grasps = _int_arg("max_grasps", max_grasps, 1)
+        if isinstance(view_cost, bool) or not isinstance(view_cost, (int, float, np.integer, np.floating)) or not math.isfinite(view_cost):
+            raise ValueError(f"view_cost must be a finite number, got {view_cost!r}")
+        if object_set_kwargs is not None and not isinstance(object_set_kwargs, dict):
+            raise ValueError(f"object_set_kwargs must be a dict or None, got {type(object_set_kwargs).__name__}")
+        w, h = _image_size_arg(image_size)
         self.render_mode = render_mode
-        self.view_budget = int(view_budget)
-        self.max_grasps = int(max_grasps)
+        self.view_budget = view_budget
+        self.max_grasps = max_grasps
         self.view_cost = float(view_cost)
         base = ProtocolConfig()
         self.protocol = ProtocolConfig(initial_eyes=base.initial_eyes[:num_initial_views], num_candidates=num_candidates)
@@ -69,9 +159,18 @@ class ActiveGraspEnv(gym.Env, EzPickle):
             camera=CameraConfig(width=w, height=h, renderer=renderer),
             scene=SceneConfig(num_objects=num_objects),
         )
+        self.scene_source = scene_source
+        self.scene_pool: ScenePool | None = self._open_pool(scene_source, scene_pool)
+        """The scene pool seeded resets draw from (None: scenes are generated)."""
+        self._pool_checked = False
         self._world = None  # created lazily, so constructing (and pickling) an env is cheap
         self.num_slots = num_initial_views + self.view_budget
-        self.observation_space = observation_space(self.num_slots, h, w, num_candidates, self.view_budget, self.world_config.camera.far)
+        self.workspace = workspace_bounds(self.world_config.table, self.world_config.grasp)
+        """(low, high) corners of the box the target centroid estimate is clipped to (table x/y, grasp z range)."""
+        self.observation_space = observation_space(
+            self.num_slots, h, w, num_candidates, self.view_budget, self.world_config.camera.far,
+            workspace=self.workspace, candidate_radius=self.protocol.radius_range[1],
+        )
         grasp_low = np.array([-1.0, -1.0, -0.1, -1.0, -1.0, -1.0, -1.0, 0.0])
         grasp_high = np.array([1.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.08])
         self.action_space = spaces.OneOf(
@@ -86,6 +185,29 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self.timings: dict[str, float] = {}
         """Wall-clock seconds of the last reset/step phases (kept out of ``info``, which is deterministic)."""
 
+    def _open_pool(self, scene_source: str, scene_pool) -> ScenePool | None:
+        """The pool for ``scene_source`` ("pool": must fit; "auto": if it fits; "generate": none)."""
+        if scene_source == "generate":
+            return None
+        root = Path(scene_pool) if scene_pool is not None else shipped_pool_dir(self.world_config.object_set)
+        try:
+            pool = ScenePool.load(root)
+        except (FileNotFoundError, ValueError) as e:
+            if scene_source == "pool":
+                raise ValueError(f"scene_source='pool' but the scene pool cannot be used: {e}") from e
+            return None
+        n = self.world_config.scene.num_objects
+        why = ""
+        if pool.object_set != self.world_config.object_set:
+            why = f"its scenes use object set {pool.object_set!r}, the env {self.world_config.object_set!r}"
+        elif pool.num_objects is not None and pool.num_objects != n:
+            why = f"its scenes have num_objects={pool.num_objects}, the env asks for {n} (use scene_source='generate')"
+        if why:
+            if scene_source == "pool":
+                raise ValueError(f"scene_source='pool' but the scene pool {root} does not fit: {why}")
+            return None
+        return pool
+
     # -- world ------------------------------------------------------------------------------------------------
     @property
     def world(self):
@@ -95,6 +217,18 @@ class ActiveGraspEnv(gym.Env, EzPickle):
 
             self._world = World(self.world_config)
         return self._world
+
+    def _usable_pool(self) -> ScenePool | None:
+        """The scene pool, once checked against the world's object set (every object name must exist)."""
+        if self.scene_pool is not None and not self._pool_checked:
+            missing = sorted(self.scene_pool.object_names - set(self.world.objects.names()))
+            if missing:
+                if self.scene_source == "pool":
+                    raise ValueError(f"scene_source='pool' but the object set lacks objects the pool uses: {missing[:5]}"
+                                     + (" ..." if len(missing) > 5 else ""))
+                self.scene_pool = None  # "auto": fall back to generating scenes
+            self._pool_checked = True
+        return self.scene_pool
 
     # -- gymnasium API ---------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
@@ -107,11 +241,19 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         t0 = time.perf_counter()
         world = self.world
         scene = options.get("scene")
+        pool_index = -1
         if scene is not None:
             scene = scene if isinstance(scene, Scene) else Scene.from_dict(scene) if isinstance(scene, dict) else Scene.load(Path(scene))
             world.load_scene(scene)
+            source = "option"
+        elif self._usable_pool() is not None:
+            pool_index = int(self.np_random.integers(len(self.scene_pool)))
+            scene = self.scene_pool.scene(pool_index)
+            world.load_scene(scene)
+            source = "pool"
         else:
             scene = world.generate_scene(int(self.np_random.integers(2**31 - 1)))
+            source = "generate"
         if "target" in options:
             scene = scene.with_target(self._target_index(scene, options["target"]))
             world.scene = scene
@@ -145,7 +287,9 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         centre, centre_source = self._estimate_centroid()
         cands = candidate_view_poses(centre, self.protocol, self.np_random)
         plan = world.plan_views(cands)
-        self._obs["candidate_poses"] = cands
+        # Offer the poses the planned configurations reach: the candidates turned about their optical axis by
+        # the camera roll the planner chose (what a view sees is the same; the image is rotated).
+        self._obs["candidate_poses"] = cands if plan.poses is None else np.asarray(plan.poses, dtype=np.float64).reshape(cands.shape)
         self._obs["candidate_mask"] = plan.reachable.astype(np.int8)
         self._candidate_q = plan.q
         self._unreachable_reasons = plan.reasons
@@ -155,6 +299,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self.timings["reset"] = time.perf_counter() - t0
         info = {
             "scene": scene.to_dict(),
+            "scene_source": source,
+            "scene_pool_index": pool_index,
             "target_name": scene.target_name,
             "target_index": scene.target,
             "initial_views_reached": initial_ok,
@@ -170,7 +316,10 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         if self._needs_reset:
             raise RuntimeError("call reset() before step()")
         if self._done:
-            raise RuntimeError("the episode has terminated (a grasp was executed): call reset() to start a new one")
+            raise RuntimeError(
+                "the episode has terminated (a grasp was executed, or a view was asked for with no view left): "
+                "call reset() to start a new one"
+            )
         kind, value = self._parse_action(action)
         if kind == VIEW:
             return self._view_step(value)
@@ -196,7 +345,12 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         t0 = time.perf_counter()
         obs = self._obs
         if obs["views_left"] <= 0:
-            raise RuntimeError(f"the view budget ({self.view_budget}) is spent: the next action must be a grasp")
+            # Legal in the action space, so not an error: the trial ends without a grasp (Invalid, reward 0).
+            self._done = True
+            info = self._end_info(Outcome.INVALID, BUDGET_SPENT_REASON)
+            info["view_index"] = index
+            self.timings = {"view_step": time.perf_counter() - t0}
+            return self._observation(), 0.0, True, False, info
         obs["views_left"] -= 1
         info: dict[str, Any] = {"view_index": index}
         if not obs["candidate_mask"][index]:
@@ -221,20 +375,25 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         res = self.world.execute_grasps(grasps)
         self._done = True
         self.timings = {"grasp_step": time.perf_counter() - t0}
-        info = {
-            "outcome": res.outcome.value,
-            "is_success": res.outcome is Outcome.SUCCESS,
-            "executed_index": -1 if res.executed_index is None else int(res.executed_index),
-            "invalid_reason": res.reason if res.outcome is Outcome.INVALID else "",
-            "rejections": list(res.rejections),
-            "lift_height": res.lift_height,
-            "views_taken": int(self._obs["views_taken"]),
-            "camera_path_length": self._path_length,
-            "grasp_sim_time": res.sim_time,
-            "sim_time": self.world.sim_time - self._sim_start,
-        }
+        info = self._end_info(res.outcome, res.reason or OUTCOME_DEFINITIONS[res.outcome], res)
         reward = 1.0 if res.outcome is Outcome.SUCCESS else 0.0
         return self._observation(), reward, True, False, info
+
+    def _end_info(self, outcome: Outcome, reason: str, res=None) -> dict[str, Any]:
+        """The ``info`` of the step that ends an episode (a grasp, or a view once the budget is spent)."""
+        return {
+            "outcome": outcome.value,
+            "is_success": outcome is Outcome.SUCCESS,
+            "outcome_reason": reason,
+            "invalid_reason": reason if outcome is Outcome.INVALID else "",
+            "executed_index": -1 if res is None or res.executed_index is None else int(res.executed_index),
+            "rejections": [] if res is None else list(res.rejections),
+            "lift_height": 0.0 if res is None else res.lift_height,
+            "views_taken": int(self._obs["views_taken"]),
+            "camera_path_length": self._path_length,
+            "grasp_sim_time": 0.0 if res is None else res.sim_time,
+            "sim_time": self.world.sim_time - self._sim_start,
+        }
 
     # -- helpers --------------------------------------------------------------------------------------------------
     def _add_view(self, view: RGBDView) -> None:
@@ -264,7 +423,12 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         pts = [v.points_world(v.target_mask) for v in self._views]
         pts = np.concatenate(pts) if pts else np.zeros((0, 3))
         if len(pts) >= 20:
-            return pts.mean(axis=0), "target_mask"
+            centre = pts.mean(axis=0)
+            lo, hi = self.workspace
+            clipped = np.clip(centre, lo, hi)  # keeps the candidates inside the observation space's bounds
+            if np.array_equal(clipped, centre):
+                return centre, "target_mask"
+            return clipped, "target_mask (clipped to the workspace)"
         return np.array(self.protocol.initial_look_at, dtype=np.float64), "region_centre (target not visible)"
 
     def _unavailable_reason(self, index: int) -> str:
@@ -308,6 +472,11 @@ class ActiveGraspEnv(gym.Env, EzPickle):
             a = a[None]
         if a.ndim != 2 or a.shape[1] != 8:
             raise ValueError(f"grasps must be an (N, 8) array with columns {GRASP_COLUMNS}, got shape {a.shape}")
+        if a.shape[0] > self.max_grasps:
+            raise ValueError(
+                f"grasps has {a.shape[0]} rows but max_grasps={self.max_grasps} (the action space's grasp Box is "
+                f"({self.max_grasps}, 8)): pass at most {self.max_grasps} ranked rows, or make the env with max_grasps={a.shape[0]}"
+            )
         return a
 
     @staticmethod

@@ -102,3 +102,75 @@ class Scene:
         except json.JSONDecodeError as e:
             raise ValueError(f"{path}: not a valid scene JSON file ({e})") from e
         return Scene.from_dict(d)
+
+
+# -- scene pools -------------------------------------------------------------------------------------------------
+SCENE_ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets" / "scenes"
+"""The scene files shipped in the repository: ``<set>/`` (fixed benchmark scenes) and ``pool/<set>/``."""
+
+
+def shipped_pool_dir(object_set: str) -> Path:
+    """Directory of the shipped scene pool of an object set (``assets/scenes/pool/<set>``; may not exist)."""
+    return SCENE_ASSETS_DIR / "pool" / object_set
+
+
+@dataclass(frozen=True)
+class ScenePool:
+    """A directory of pre-generated scene files, from which seeded env resets draw a scene.
+
+    Generating a scene (dropping and settling the objects) is the slow part of a reset; loading a saved
+    one is not. A pool is written by ``python -m benchmarks.make_scenes`` and described by its
+    ``index.json``: ``{"object_set", "num_objects", "object_names", "scenes": [{"file", "seed", "target"}]}``.
+    """
+
+    root: Path
+    """The directory holding ``index.json`` and the scene files."""
+    object_set: str
+    """Object set of every scene in the pool."""
+    num_objects: int | None
+    """Objects per scene when the pool was generated (``SceneConfig.num_objects``); None if not recorded."""
+    files: tuple[str, ...]
+    """Scene file names, relative to ``root``, in pool-index order."""
+    seeds: tuple[int | None, ...]
+    """The seed each scene was generated from."""
+    object_names: frozenset[str]
+    """Every object name the pool's scenes use (to check them against an object set cheaply)."""
+
+    @staticmethod
+    def load(root: str | Path) -> "ScenePool":
+        """Read a pool's ``index.json``; FileNotFoundError if there is none, ValueError if it is malformed."""
+        root = Path(root)
+        index_path = root / "index.json"
+        if not index_path.is_file():
+            raise FileNotFoundError(f"no scene pool at {root} (expected {index_path}); "
+                                    "make one with: python -m benchmarks.make_scenes --pool --object-set SET")
+        try:
+            d = json.loads(index_path.read_text())
+            entries = d["scenes"]
+            files = tuple(str(e["file"]) for e in entries)
+            seeds = tuple(None if e.get("seed") is None else int(e["seed"]) for e in entries)
+            pool = ScenePool(
+                root=root,
+                object_set=str(d["object_set"]),
+                num_objects=None if d.get("num_objects") is None else int(d["num_objects"]),
+                files=files,
+                seeds=seeds,
+                object_names=frozenset(str(n) for n in d.get("object_names", ())),
+            )
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"{index_path}: not a valid scene pool index ({e!r})") from e
+        if not files:
+            raise ValueError(f"{index_path}: the pool holds no scenes")
+        return pool
+
+    def __len__(self) -> int:
+        return len(self.files)
+
+    def scene(self, index: int) -> Scene:
+        """The ``index``-th scene of the pool (read from its file)."""
+        if not 0 <= index < len(self.files):
+            raise IndexError(f"scene pool index {index} out of range [0, {len(self.files) - 1}]")
+        scene = Scene.load(self.root / self.files[index])
+        if scene.object_set != self.object_set:
+            raise ValueError(f"{self.root / self.files[index]}: object set {scene.object_set!r}, pool says {self.object_set!r}")
+        return scene

@@ -1,6 +1,16 @@
-"""Generate fixed benchmark scene files (JSON) from consecutive seeds.
+"""Generate scene files (JSON) from consecutive seeds: the fixed benchmark scenes, or a scene pool.
 
-Run: ``python -m benchmarks.make_scenes --object-set ycb --count 20 --out assets/scenes/ycb``
+Fixed benchmark scenes (seeds 0-9, loaded by the benchmark protocol)::
+
+    python -m benchmarks.make_scenes --object-set ycb --count 10 --out assets/scenes/ycb
+
+The scene pool that seeded env resets draw from (``scene_source="pool"``; seeds 1000-1199, disjoint
+from the benchmark scenes)::
+
+    python -m benchmarks.make_scenes --pool --object-set ycb     # -> assets/scenes/pool/ycb
+
+Both write one ``NNNN.json`` per seed and an ``index.json`` (object set, objects per scene, the object
+names used, and per scene its file, seed and target).
 """
 from __future__ import annotations
 
@@ -10,29 +20,58 @@ from pathlib import Path
 
 from tqdm import tqdm
 
+POOL_FIRST_SEED = 1000
+"""First seed of the shipped scene pools (the fixed benchmark scenes use seeds 0-9)."""
+POOL_COUNT = 200
+"""Scenes per shipped pool."""
+
 
 def main(argv: list[str] | None = None) -> None:
     """Write ``count`` scenes (seeds ``first_seed`` ...) and an index file."""
+    from dataclasses import replace
+
     from activegrasp_env.config import WorldConfig
+    from activegrasp_env.scene import shipped_pool_dir
     from activegrasp_env.world import World
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--object-set", default="procedural", choices=["procedural", "ycb"])
-    ap.add_argument("--count", type=int, default=20)
-    ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--out", required=True)
+    ap.add_argument("--pool", action="store_true",
+                    help=f"write the shipped scene pool: defaults --count {POOL_COUNT}, --first-seed {POOL_FIRST_SEED}, "
+                         "--out assets/scenes/pool/<set>")
+    ap.add_argument("--count", type=int, default=None, help="number of scenes (default 20, or the pool's size)")
+    ap.add_argument("--first-seed", type=int, default=None, help="seed of the first scene (default 0, or the pool's)")
+    ap.add_argument("--num-objects", type=int, default=None, help="objects per scene (default: SceneConfig's, 10)")
+    ap.add_argument("--out", default=None, help="output directory (required unless --pool)")
     a = ap.parse_args(argv)
-    out = Path(a.out)
+    count = a.count if a.count is not None else (POOL_COUNT if a.pool else 20)
+    first = a.first_seed if a.first_seed is not None else (POOL_FIRST_SEED if a.pool else 0)
+    if a.out is None and not a.pool:
+        ap.error("--out is required (or use --pool)")
+    out = Path(a.out) if a.out is not None else shipped_pool_dir(a.object_set)
     out.mkdir(parents=True, exist_ok=True)
-    index = []
-    with World(WorldConfig(object_set=a.object_set)) as world:
-        for seed in tqdm(range(a.first_seed, a.first_seed + a.count), desc=f"{a.object_set} scenes"):
+    config = WorldConfig(object_set=a.object_set)
+    if a.num_objects is not None:
+        config = replace(config, scene=replace(config.scene, num_objects=a.num_objects))
+    index, names = [], set()
+    with World(config) as world:
+        for seed in tqdm(range(first, first + count), desc=f"{a.object_set} scenes"):
             scene = world.generate_scene(seed)
             name = f"{seed:04d}.json"
             scene.save(out / name)
             index.append({"file": name, "seed": seed, "target": scene.target_name})
-    (out / "index.json").write_text(json.dumps({"object_set": a.object_set, "scenes": index}, indent=1) + "\n")
+            names.update(o.name for o in scene.objects)
+            # Rewritten after every scene: an interrupted run leaves a valid (smaller) set of scenes.
+            _write_index(out, a.object_set, config.scene.num_objects, names, index)
     print(f"wrote {len(index)} scenes to {out}")
+
+
+def _write_index(out: Path, object_set: str, num_objects: int, names: set[str], index: list[dict]) -> None:
+    """Write ``index.json``: object set, objects per scene, object names used, and the scene entries."""
+    meta = {"object_set": object_set, "num_objects": num_objects, "object_names": sorted(names), "scenes": index}
+    tmp = out / "index.json.tmp"
+    tmp.write_text(json.dumps(meta, indent=1) + "\n")
+    tmp.replace(out / "index.json")
 
 
 if __name__ == "__main__":

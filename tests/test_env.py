@@ -5,6 +5,7 @@ import copy
 import pickle
 import subprocess
 import sys
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import activegrasp_env  # noqa: F401  (registers the ids)
+from activegrasp_env.env import MAX_EPISODE_STEPS, ActiveGraspEnv
 from activegrasp_env.observation import views_from_observation
 from activegrasp_env.scene import Scene
 
@@ -86,8 +88,10 @@ def test_view_step_adds_a_view_and_grasp_terminates(penv):
     assert term and not trunc
     assert info["outcome"] in {"success", "drop", "fail", "invalid"}
     assert reward == (1.0 if info["outcome"] == "success" else 0.0)
-    for key in ("executed_index", "invalid_reason", "camera_path_length", "sim_time", "rejections"):
+    for key in ("executed_index", "invalid_reason", "outcome_reason", "camera_path_length", "sim_time", "rejections"):
         assert key in info
+    # The executor's reason comes with every outcome, not only Invalid.
+    assert isinstance(info["outcome_reason"], str) and info["outcome_reason"]
     with pytest.raises(RuntimeError, match="terminated"):
         penv.step((0, 0))
 
@@ -114,9 +118,17 @@ def test_bad_actions_give_clear_errors(penv):
         assert "view_rejected" in info and not term
         assert np.array_equal(penv.unwrapped.world.camera_pose(), pose)
         assert o["views_taken"] == 2 and o["views_left"] == 1
+    with pytest.raises(ValueError, match="max_grasps=16"):
+        penv.step((1, np.full((17, 8), np.nan)))
     idx = int(np.flatnonzero(penv.unwrapped._obs["candidate_mask"])[0])
     penv.step((0, idx))
-    with pytest.raises(RuntimeError, match="budget"):
+    # A view once the budget is spent is a legal action: the episode ends as Invalid, reward 0.
+    o, r, term, trunc, info = penv.step((0, idx))
+    assert term and not trunc and r == 0.0
+    assert info["outcome"] == "invalid" and info["outcome_reason"] == "view requested after the view budget was spent"
+    assert info["invalid_reason"] == info["outcome_reason"] and info["executed_index"] == -1
+    assert penv.observation_space.contains(o)
+    with pytest.raises(RuntimeError, match="terminated"):
         penv.step((0, idx))
     # Revisiting is flagged, deterministic and harmless (checked before the budget ran out above).
 
@@ -139,6 +151,7 @@ def test_bad_grasp_rows_are_rejected_and_all_rejected_is_invalid(penv):
     _, reward, term, _, info = penv.step((1, rows))
     assert term and reward == 0.0 and info["outcome"] == "invalid"
     assert info["executed_index"] == -1 and "rejected" in info["invalid_reason"]
+    assert info["outcome_reason"] == info["invalid_reason"]
     assert "NaN" in info["rejections"][0] and "zero-norm" in info["rejections"][1] and "off the table" in info["rejections"][2]
     penv.reset(seed=4)
     _, _, _, _, info = penv.step((1, np.full((16, 8), np.nan)))
@@ -218,23 +231,140 @@ def test_render_rgb_array():
         ActiveGraspEnv(render_mode="human")
 
 
-def test_check_env_procedural():
+def _check_env_without_warnings(env) -> None:
+    """Gymnasium's env checker, with every warning recorded and none allowed."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    assert [str(w.message) for w in caught] == []
+
+
+def test_check_env_procedural_without_warnings():
     env = gym.make("ActiveGrasp-Procedural-v0", num_candidates=16)
     try:
-        check_env(env.unwrapped)
+        _check_env_without_warnings(env)
     finally:
         env.close()
 
 
-@pytest.mark.slow
-def test_check_env_ycb(ycb_dir):
+def test_check_env_ycb_without_warnings(ycb_dir):
     env = gym.make("ActiveGrasp-YCB-v0", num_candidates=16, object_set_kwargs={"root": ycb_dir})
     try:
-        check_env(env.unwrapped)
+        _check_env_without_warnings(env)
         obs, info = env.reset(seed=0)
-        assert info["scene"]["object_set"] == "ycb"
+        assert info["scene"]["object_set"] == "ycb" and info["scene_source"] == "pool"
     finally:
         env.close()
+
+
+def test_spaces_are_bounded_and_hold_the_observations(penv):
+    """Pose and intrinsics boxes have finite bounds that fit what they hold."""
+    space = penv.observation_space
+    for key, sub in space.spaces.items():
+        if isinstance(sub, gym.spaces.Box):
+            assert np.all(np.isfinite(sub.low)) and np.all(np.isfinite(sub.high)), key
+    for key in ("camera_poses", "candidate_poses"):
+        assert np.all(space[key].low[:, :3, :3] == -1.0) and np.all(space[key].high[:, :3, :3] == 1.0)
+    cand = space["candidate_poses"]
+    # Candidates: table x/y and grasp z range, widened by the largest candidate radius (0.5 m).
+    assert np.allclose(cand.low[0, :3, 3], [-0.75, -1.1, -0.52]) and np.allclose(cand.high[0, :3, 3], [1.5, 1.1, 1.1])
+    K = space["intrinsics"]
+    assert K.high[0, 2] == 256 and K.high[1, 2] == 256 and K.low[2, 2] == 0.0 and K.high[2, 2] == 1.0
+    obs, _ = penv.reset(seed=11)
+    assert space.contains(obs)
+    # An empty view slot (all zeros) is inside the space too.
+    assert obs["view_valid"][3] == 0 and not obs["camera_poses"][3].any()
+
+
+def test_registered_ids_have_a_time_limit_that_fits_the_protocol():
+    for env_id in ("ActiveGrasp-Procedural-v0", "ActiveGrasp-YCB-v0"):
+        spec = gym.spec(env_id)
+        assert spec.max_episode_steps == MAX_EPISODE_STEPS
+    assert MAX_EPISODE_STEPS >= 128 + 1  # view budgets up to the default candidate count, plus the grasp
+    env = gym.make("ActiveGrasp-Procedural-v0")
+    assert isinstance(env, gym.wrappers.TimeLimit)
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"num_objects": 0}, r"num_objects must be an integer >= 1, got 0"),
+        ({"num_objects": 2.5}, r"num_objects must be an integer >= 1"),
+        ({"num_candidates": 0}, r"num_candidates must be an integer >= 1, got 0"),
+        ({"view_budget": -1}, r"view_budget must be an integer >= 0, got -1"),
+        ({"max_grasps": 0}, r"max_grasps must be an integer >= 1, got 0"),
+        ({"num_initial_views": 3}, r"num_initial_views must be an integer in \[1, 2\], got 3"),
+        ({"image_size": 64}, r"image_size must be an int >= 256 .*got 64"),
+        ({"image_size": (320, 64)}, r"image_size must be .*\(width, height\).*got \(320, 64\)"),
+        ({"renderer": "opengl"}, r"renderer must be one of \('tiny', 'egl'\)"),
+        ({"object_set": "kitchen"}, r"object_set must be one of \('procedural', 'ycb'\)"),
+        ({"gripper": "free_hand"}, r"gripper must be 'arm'"),
+        ({"view_cost": float("nan")}, r"view_cost must be a finite number"),
+        ({"scene_source": "disk"}, r"scene_source must be one of \('auto', 'pool', 'generate'\)"),
+        ({"scene_source": "pool", "num_objects": 4}, r"scene_source='pool'.*num_objects=10.*4"),
+    ],
+)
+def test_argument_errors_name_the_argument_and_the_allowed_values(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        ActiveGraspEnv(**kwargs)
+
+
+def test_seeded_resets_draw_from_the_scene_pool_deterministically():
+    env = ActiveGraspEnv(num_candidates=8)
+    try:
+        assert env.scene_source == "auto" and env.scene_pool is not None and len(env.scene_pool) >= 100
+        _, a = env.reset(seed=21)
+        _, b = env.reset(seed=21)
+        _, c = env.reset(seed=22)
+        assert a["scene_source"] == b["scene_source"] == "pool"
+        assert a["scene_pool_index"] == b["scene_pool_index"] and _equal(a["scene"], b["scene"])
+        assert a["scene"] == Scene.load(env.scene_pool.root / env.scene_pool.files[a["scene_pool_index"]]).to_dict()
+        assert c["scene_pool_index"] != a["scene_pool_index"]
+        # Pool scenes come from seeds disjoint from the fixed benchmark scenes (seeds 0-9).
+        assert min(s for s in env.scene_pool.seeds) >= 1000
+    finally:
+        env.close()
+
+
+def test_generate_is_still_available_and_auto_falls_back_to_it():
+    env = ActiveGraspEnv(num_candidates=8, num_objects=3)  # the pool holds 10-object scenes
+    try:
+        assert env.scene_pool is None
+        _, info = env.reset(seed=0)
+        assert info["scene_source"] == "generate" and info["scene_pool_index"] == -1 and len(info["scene"]["objects"]) == 3
+    finally:
+        env.close()
+    env = ActiveGraspEnv(num_candidates=8, scene_source="generate")
+    try:
+        _, info = env.reset(seed=0)
+        assert info["scene_source"] == "generate" and len(info["scene"]["objects"]) == 10
+    finally:
+        env.close()
+
+
+def test_random_agent_never_crashes():
+    """30 seeded episodes of action_space.sample() through gym.make's wrappers: no exception, no warning."""
+    env = gym.make("ActiveGrasp-Procedural-v0", num_candidates=16, view_budget=1)
+    env.action_space.seed(0)
+    ends = []
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            for ep in range(30):
+                obs, info = env.reset(seed=1000 + ep)
+                for t in range(env.unwrapped.view_budget + 1):
+                    obs, reward, term, trunc, info = env.step(env.action_space.sample())
+                    assert env.observation_space.contains(obs) and not trunc
+                    if term:
+                        break
+                assert term, "every episode ends within view_budget + 1 steps"
+                assert reward == (1.0 if info["outcome"] == "success" else 0.0) and info["outcome_reason"]
+                ends.append(info["outcome_reason"])
+    finally:
+        env.close()
+    assert len(ends) == 30
+    assert "view requested after the view budget was spent" in ends  # the action that used to raise
 
 
 def test_ycb_assets_missing_says_how_to_get_them(tmp_path):

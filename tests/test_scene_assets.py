@@ -42,3 +42,56 @@ def test_regenerating_a_shipped_scene_from_its_seed_is_bitwise_identical():
     shipped = Scene.load(SCENES / "procedural" / "0000.json")
     with World() as w:
         assert w.generate_scene(shipped.seed).to_dict() == shipped.to_dict()
+
+
+# -- the scene pools that seeded env resets draw from ------------------------------------------------------------
+POOL = SCENES / "pool"
+
+
+@pytest.mark.parametrize("set_name", ["procedural", "ycb"])
+def test_shipped_scene_pools_are_valid(set_name, request):
+    from activegrasp_env.scene import ScenePool, shipped_pool_dir
+
+    assert shipped_pool_dir(set_name) == POOL / set_name
+    pool = ScenePool.load(POOL / set_name)
+    assert pool.object_set == set_name and pool.num_objects == 10 and len(pool) >= 100
+    fixed = {e["seed"] for e in json.loads((SCENES / set_name / "index.json").read_text())["scenes"]}
+    assert not fixed & set(pool.seeds), "pool seeds must be disjoint from the fixed benchmark scenes"
+    assert len(set(pool.seeds)) == len(pool)
+    kwargs = {"root": request.getfixturevalue("ycb_dir")} if set_name == "ycb" else {}
+    names = set(get_object_set(set_name, **kwargs).names())
+    assert pool.object_names <= names
+    used = set()
+    for i in range(len(pool)):
+        scene = pool.scene(i)
+        assert scene.seed == pool.seeds[i] and len(scene.objects) == 10
+        used |= {o.name for o in scene.objects}
+    assert used == pool.object_names
+
+
+def test_scene_pools_are_small():
+    total = sum(f.stat().st_size for f in POOL.rglob("*") if f.is_file())
+    assert total < 2_000_000, f"the shipped scene pools take {total} bytes"
+
+
+def test_regenerating_a_pool_scene_from_its_seed_is_bitwise_identical():
+    from activegrasp_env.scene import ScenePool
+    from activegrasp_env.world import World
+
+    pool = ScenePool.load(POOL / "procedural")
+    shipped = pool.scene(len(pool) - 1)
+    with World() as w:
+        assert w.generate_scene(shipped.seed).to_dict() == shipped.to_dict()
+
+
+def test_scene_pool_errors_are_clear(tmp_path):
+    from activegrasp_env.scene import ScenePool
+
+    with pytest.raises(FileNotFoundError, match="make_scenes"):
+        ScenePool.load(tmp_path)
+    (tmp_path / "index.json").write_text('{"object_set": "procedural", "scenes": []}')
+    with pytest.raises(ValueError, match="no scenes"):
+        ScenePool.load(tmp_path)
+    (tmp_path / "index.json").write_text("{not json")
+    with pytest.raises(ValueError, match="not a valid scene pool index"):
+        ScenePool.load(tmp_path)
