@@ -1,0 +1,59 @@
+"""View selectors: the interface, and the random selector on synthetic masks and on the real env."""
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import activegrasp_env  # noqa: F401  (registers the env ids)
+
+from policies.views import NoCandidateError, RandomViewSelector, ViewSelector
+
+
+def _obs(mask) -> dict:
+    return {"candidate_mask": np.asarray(mask, dtype=np.int8)}
+
+
+def test_random_never_picks_a_masked_candidate_and_is_seeded():
+    mask = np.zeros(128, np.int8)
+    mask[[3, 17, 64, 100]] = 1
+    a, b = RandomViewSelector(seed=1), RandomViewSelector(seed=1)
+    picks = [a.select(_obs(mask)) for _ in range(50)]
+    assert set(picks) <= {3, 17, 64, 100} and len(set(picks)) == 4
+    assert picks == [b.select(_obs(mask)) for _ in range(50)]
+    assert np.isnan(a.last_scores[0]) and np.isfinite(a.last_scores[3])
+    a.reset(seed=1)
+    assert a.select(_obs(mask)) == picks[0]
+
+
+def test_no_available_candidate_is_a_clear_error():
+    with pytest.raises(NoCandidateError, match="no candidate view is available"):
+        RandomViewSelector().select(_obs(np.zeros(8)))
+
+
+def test_the_interface_is_abstract_and_checks_score_shapes():
+    with pytest.raises(TypeError):
+        ViewSelector()
+
+    class Bad(ViewSelector):
+        def score(self, observation):
+            return np.zeros(3)
+
+    with pytest.raises(ValueError, match="shape"):
+        Bad().select(_obs(np.ones(8)))
+
+
+def test_random_selector_drives_the_real_env():
+    env = gym.make("ActiveGrasp-Procedural-v0", num_objects=3, view_budget=2)
+    try:
+        obs, _ = env.reset(seed=0)
+        sel = RandomViewSelector(seed=0)
+        while obs["views_left"] > 0 and obs["candidate_mask"].any():
+            i = sel.select(obs)
+            assert obs["candidate_mask"][i] == 1
+            obs, _, terminated, _, info = env.step((0, i))
+            assert info.get("view_taken"), info
+            assert not terminated
+        assert obs["views_taken"] == 4
+    finally:
+        env.close()
