@@ -1,8 +1,7 @@
 """Configuration dataclasses of the Gaussian map: rendering, training, Fisher information, points.
 
-Every field is documented where it is declared. Defaults are chosen so that, on 2 CPU cores, a map
-update takes well under 10 s per added view and the Fisher information of 128 candidate views takes
-under 2 s (see ``docs/gaussian_map.md`` for the measured figures and the trade-offs).
+Every field is documented where it is declared. See ``docs/gaussian_map.md`` for the measured figures
+and how the defaults were chosen (ranking fidelity for the Fisher resolutions, time per view for training).
 """
 from __future__ import annotations
 
@@ -110,22 +109,50 @@ class TrainConfig:
 
 @dataclass(frozen=True)
 class FisherConfig:
-    """Which rendered channels and parameters enter the diagonal Fisher information, and at what resolution."""
+    """Which rendered channels and parameters enter the diagonal Fisher information, and at what resolution.
 
-    candidate_width: int = 24
+    The defaults are the ActiveGrasp preset (``FisherConfig.activegrasp()``); ``FisherConfig.fisherrf()`` is the
+    FisherRF paper's choice. The resolutions were chosen by ranking fidelity (docs/gaussian_map.md): with
+    96 px candidates and H_D at 128 px, the information-gain ranking of 128 candidates agrees with the
+    all-128 px reference (Spearman >= 0.97 on 5 real fixed YCB scenes; the same best view on 3-5 of them).
+    """
+
+    candidate_width: int = 96
     """Candidate views are rendered at this width (height keeps the aspect ratio) for the Fisher."""
+    precision_width: int = 128
+    """The taken views are rendered at this width for H_D (128 = the default training width, i.e. the data the
+    map was fit to). Only a few views enter H_D, so a fine resolution costs little, and it keeps the set of
+    Gaussians that the taken views constrain independent of the candidate resolution."""
     w_rgb: float = 1.0
     """Weight of each colour channel's squared Jacobian."""
     w_depth: float = 1.0
     """Weight of the depth channel's squared Jacobian (depth in metres)."""
     w_semantic: float = 0.0
     """Weight of the semantic-probability channel (0 leaves it out)."""
-    all_params: bool = False
-    """If True, also return the Fisher of log-scales, opacity logits, SH colour and semantic logits (FisherRF)."""
+    all_params: bool = True
+    """If True, the Fisher of every parameter (means, log-scales, opacity logits, SH colour, semantic logits; the
+    map has no rotations); if False, the means only."""
     prior_precision: float = 1e-6
-    """lambda of the training-view precision H_D = sum_views diag(J^T J) + lambda * I."""
+    """lambda of the training-view precision H_D = sum_views diag(J^T J) + lambda * I (every parameter)."""
+    min_visibility: float = 0.5
+    """Gaussians whose composited weight summed over the taken views' pixels (at ``precision_width``) is below
+    this (pixels) are *unconstrained* (never rendered, culled, or hidden by early termination in every taken
+    view): ``information_gain`` leaves them out of the score instead of letting F / lambda dominate it. 0 keeps
+    them (pure prior)."""
     num_threads: int = 1
     """torch threads used while computing the Fisher (restored afterwards; see TrainConfig.num_threads)."""
+
+    @staticmethod
+    def fisherrf(**overrides) -> "FisherConfig":
+        """FisherRF's own choice: RGB only, every parameter but rotation (none here), lambda = 1e-6."""
+        return FisherConfig(**{**dict(w_rgb=1.0, w_depth=0.0, w_semantic=0.0, all_params=True, prior_precision=1e-6),
+                               **overrides})
+
+    @staticmethod
+    def activegrasp(**overrides) -> "FisherConfig":
+        """ActiveGrasp: RGB and depth, lambda I over every parameter (the paper's I(x)); the defaults."""
+        return FisherConfig(**{**dict(w_rgb=1.0, w_depth=1.0, w_semantic=0.0, all_params=True, prior_precision=1e-6),
+                               **overrides})
 
 
 @dataclass(frozen=True)

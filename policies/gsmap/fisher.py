@@ -37,9 +37,12 @@ def fisher_diagonal(
     cams: Cameras,
     cfg: FisherConfig = FisherConfig(),
     render_cfg: RenderConfig = RenderConfig(),
+    visibility: bool = False,
 ) -> dict[str, torch.Tensor]:
     """Per camera, diag(J^T W J) for the means ((V, N, 3)) and, if ``cfg.all_params``, every other parameter.
 
+    With ``visibility=True`` the dict also holds ``"visibility"`` ((V, N)): each Gaussian's composited weight
+    summed over the camera's pixels (0 where it is culled, skipped or early-terminated everywhere).
     ``render_cfg.backend`` picks the compiled kernel ("numba", default) or the pure-PyTorch reference ("torch").
     """
     if render_cfg.backend == "numba":
@@ -47,8 +50,9 @@ def fisher_diagonal(
 
         with _threads(cfg.num_threads):
             f = fisher_numba(gmap, cams, cfg.w_rgb, cfg.w_depth, cfg.w_semantic, render_cfg)
-        return {k: f[k] for k in (PARAM_NAMES if cfg.all_params else ("means",))}
-    return fisher_reference(gmap, cams, cfg, render_cfg)
+        keys = (PARAM_NAMES if cfg.all_params else ("means",)) + (("visibility",) if visibility else ())
+        return {k: f[k] for k in keys}
+    return fisher_reference(gmap, cams, cfg, render_cfg, visibility)
 
 
 def fisher_reference(
@@ -56,11 +60,14 @@ def fisher_reference(
     cams: Cameras,
     cfg: FisherConfig = FisherConfig(),
     render_cfg: RenderConfig = RenderConfig(),
+    visibility: bool = False,
 ) -> dict[str, torch.Tensor]:
     """The pure-PyTorch reference of ``fisher_diagonal`` (whatever ``render_cfg.backend`` says)."""
     dtype = gmap.dtype
     n, vn = len(gmap), len(cams)
     out = {"means": torch.zeros(vn * n, 3, dtype=dtype)}
+    if visibility:
+        out["visibility"] = torch.zeros(vn * n, dtype=dtype)
     if cfg.all_params:
         out.update(
             log_scales=torch.zeros(vn * n, dtype=dtype),
@@ -123,6 +130,8 @@ def fisher_reference(
                     s0 += c
             idx = vw * n + pr.gid
             out["means"].index_add_(0, idx, s_nd[:, None] * daw**2 + cfg.w_depth * jdw**2)
+            if visibility:
+                out["visibility"].index_add_(0, idx, w)
             if cfg.all_params:
                 s_all = (lam_t[None] * dod_a**2).sum(1)
                 da_dl = 2.0 * h_s  # dV/dlog s = 2 (V - d)
@@ -170,14 +179,20 @@ def training_precision(
     cfg: FisherConfig = FisherConfig(),
     render_cfg: RenderConfig = RenderConfig(),
 ) -> dict[str, torch.Tensor]:
-    """H_D = sum over the taken views of diag(J^T W J) + prior_precision * I, at the current map."""
+    """H_D = sum over the taken views of diag(J^T W J) + prior_precision * I, at the current map.
+
+    The views are rendered at ``cfg.precision_width``. Besides the parameters, the dict holds
+    ``"visibility"`` ((N,): composited weight summed over all taken views' pixels) and ``"constrained"``
+    ((N,) 0/1: visibility >= ``cfg.min_visibility``), which ``information_gain`` uses to leave out the
+    Gaussians no taken view constrains.
+    """
     if len(views) == 0:
         raise ValueError("need at least one taken view")
     out: dict[str, torch.Tensor] = {}
-    # views may differ in intrinsics: group by image size after resampling to the candidate width
+    # views may differ in intrinsics: group by image size after resampling to the precision width
     groups: dict[tuple, list] = {}
     for v in views:
-        k = scaled_intrinsics(v.intrinsics, cfg.candidate_width)
+        k = scaled_intrinsics(v.intrinsics, cfg.precision_width)
         groups.setdefault((k.width, k.height), []).append((v.pose, k))
     for items in groups.values():
         cams = Cameras.from_poses([p for p, _ in items], items[0][1], gmap.dtype)
@@ -186,17 +201,48 @@ def training_precision(
         cams.fy = torch.tensor([k.fy for k in ks], dtype=gmap.dtype)
         cams.cx = torch.tensor([k.cx for k in ks], dtype=gmap.dtype)
         cams.cy = torch.tensor([k.cy for k in ks], dtype=gmap.dtype)
-        for name, f in fisher_diagonal(gmap, cams, cfg, render_cfg).items():
+        for name, f in fisher_diagonal(gmap, cams, cfg, render_cfg, visibility=True).items():
             out[name] = out.get(name, 0) + f.sum(0)
-    return {k: v + cfg.prior_precision for k, v in out.items()}
+    res = {k: v + cfg.prior_precision for k, v in out.items() if k != "visibility"}
+    res["visibility"] = out["visibility"]
+    res["constrained"] = (out["visibility"] >= cfg.min_visibility).to(gmap.dtype)
+    return res
 
 
-def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, torch.Tensor]) -> torch.Tensor:
-    """(V,) FisherRF score: sum over parameters of H_candidate / H_D (trace of H_D^-1 H_cand, diagonal)."""
+def information_gain(
+    candidate: dict[str, torch.Tensor],
+    precision: dict[str, torch.Tensor],
+    weights: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """(V,) FisherRF score: sum over parameters of H_candidate / H_D (trace of H_D^-1 H_cand, diagonal).
+
+    Per Gaussian i the terms are multiplied by ``precision["constrained"][i]`` when present (the Gaussians no
+    taken view constrains are left out; see ``FisherConfig.min_visibility``) and by ``weights[i]`` ((N,), e.g.
+    ``grasp_weights``: the grasp-weighted score) when given.
+    """
     total = None
+    mask = precision.get("constrained")
+    if weights is not None:
+        weights = torch.as_tensor(weights, dtype=next(iter(candidate.values())).dtype)
+        mask = weights if mask is None else mask * weights
     for name, f in candidate.items():
-        s = (f / precision[name][None]).reshape(f.shape[0], -1).sum(1)
+        if name not in PARAM_NAMES:
+            continue
+        r = f / precision[name][None]
+        if mask is not None:
+            r = r * (mask[None, :, None] if r.ndim == 3 else mask[None])
+        s = r.reshape(f.shape[0], -1).sum(1)
         total = s if total is None else total + s
     if total is None:
         raise ValueError("empty Fisher dictionary")
     return total
+
+
+def grasp_weights(gmap: GaussianMap, points) -> torch.Tensor:
+    """(N,) per-Gaussian weights of the grasp-weighted score: 1 on the Gaussians that are foreground grasp points
+    (``points``: a ``points.GraspPoints`` of this map; each Gaussian counts once however often FPS repeats it),
+    0 elsewhere. ``information_gain(F, H_D, grasp_weights(gmap, gp))`` is the information the candidate
+    brings about the points the grasp model consumes."""
+    w = torch.zeros(len(gmap), dtype=gmap.dtype)
+    w[torch.unique(points.foreground_index)] = 1.0
+    return w

@@ -42,10 +42,18 @@ from __future__ import annotations
 import math
 import time
 
+import os
+
 import numba
 import numpy as np
 import torch
 from numba import njit, prange
+
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    # numba's own thread pool. With the OpenMP layer, a parallel region on the shared 2-core machine cost up to
+    # ~40 ms of launch overhead while other processes were busy (0.6 ms with workqueue; measured on a 1-view
+    # kernel whose serial run takes 0.35 ms). workqueue must not be entered from two Python threads at once.
+    numba.config.THREADING_LAYER = "workqueue"
 
 from .cameras import Cameras
 from .config import RenderConfig
@@ -95,6 +103,81 @@ def _argsort_positive(x):
     return idx
 
 
+_SER = dict(cache=True, fastmath=False, nogil=True)
+
+
+@njit(**_SER)
+def _kbox(opac, amin):
+    """Per Gaussian, the q bound of its pixel box: 2 ln(max(o / alpha_min, 1)) (as ``render._visible_items``)."""
+    k = np.zeros(len(opac))
+    for g in range(len(opac)):
+        r = opac[g] / amin
+        if r > 1.0:
+            k[g] = 2.0 * np.log(r)
+    return k
+
+
+@njit(**_SER)
+def _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin, eps, vis, box):
+    """Phase 1 of ``_k_items`` for one view: visibility and boxes; returns the number of visible items."""
+    c = 0
+    for g in range(n):
+        f = view * n + g
+        o = opac[g]
+        if not (z[f] > near and o >= amin and np.isfinite(u[f]) and np.isfinite(v[f])):
+            continue
+        kk = kbox[g]
+        ru = np.sqrt(vu[f] * kk)
+        rv = np.sqrt(vv[f] * kk)
+        a0 = min(max(np.ceil(u[f] - ru - 0.5 - eps), 0.0), float(W))
+        a1 = min(max(np.floor(u[f] + ru - 0.5 + eps), -1.0), float(W - 1))
+        b0 = min(max(np.ceil(v[f] - rv - 0.5 - eps), 0.0), float(H))
+        b1 = min(max(np.floor(v[f] + rv - 0.5 + eps), -1.0), float(H - 1))
+        if a0 <= a1 and b0 <= b1:
+            vis[f] = True
+            box[f, 0] = int(a0)
+            box[f, 1] = int(a1)
+            box[f, 2] = int(b0)
+            box[f, 3] = int(b1)
+            c += 1
+    return c
+
+
+@njit(**_SER)
+def _items_fill(view, n, c, i0, u, v, vu, vv, z, opac, feat, amin, vis, box, flat, ibox, data):
+    """Phase 2 of ``_k_items`` for one view: depth order and the packed per-item data."""
+    idx = np.empty(c, np.int64)
+    zz = np.empty(c)
+    j = 0
+    for g in range(n):
+        if vis[view * n + g]:
+            idx[j] = g
+            zz[j] = z[view * n + g]
+            j += 1
+    order = _argsort_positive(zz)  # stable: ties keep the Gaussian order, as the reference
+    for j in range(c):
+        g = idx[order[j]]
+        f = view * n + g
+        it = i0 + j
+        flat[it] = f
+        for t in range(4):
+            ibox[it, t] = box[f, t]
+        o = opac[g]
+        data[it, _U] = u[f]
+        data[it, _V] = v[f]
+        data[it, _IU] = 1.0 / vu[f]
+        data[it, _IV] = 1.0 / vv[f]
+        data[it, _Z] = z[f]
+        data[it, _KQ] = 2.0 * np.log(o / amin)
+        data[it, _O] = o
+        data[it, _C0] = feat[g, 0]
+        data[it, _C1] = feat[g, 1]
+        data[it, _C2] = feat[g, 2]
+        data[it, _SP] = feat[g, 3]
+        data[it, _VU] = vu[f]
+        data[it, _VV] = vv[f]
+
+
 @njit(**_JIT)
 def _k_items(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     """Visible (view, Gaussian) items sorted per view by camera z (stable), with their pixel boxes and data.
@@ -102,32 +185,12 @@ def _k_items(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     Exactly ``render._visible_items``: visible iff z > near, o >= alpha_min, finite (u, v) and a non-empty
     box; the box is that of the ellipse q <= 2 ln(max(o / alpha_min, 1)), widened by ``eps`` px and clipped.
     """
+    kbox = _kbox(opac, amin)
     vis = np.zeros(nv * n, np.bool_)
     box = np.empty((nv * n, 4), np.int64)
     count = np.zeros(nv, np.int64)
     for view in prange(nv):
-        c = 0
-        for g in range(n):
-            f = view * n + g
-            o = opac[g]
-            if not (z[f] > near and o >= amin and np.isfinite(u[f]) and np.isfinite(v[f])):
-                continue
-            r = o / amin
-            kk = 2.0 * np.log(r) if r > 1.0 else 0.0
-            ru = np.sqrt(vu[f] * kk)
-            rv = np.sqrt(vv[f] * kk)
-            a0 = min(max(np.ceil(u[f] - ru - 0.5 - eps), 0.0), float(W))
-            a1 = min(max(np.floor(u[f] + ru - 0.5 + eps), -1.0), float(W - 1))
-            b0 = min(max(np.ceil(v[f] - rv - 0.5 - eps), 0.0), float(H))
-            b1 = min(max(np.floor(v[f] + rv - 0.5 + eps), -1.0), float(H - 1))
-            if a0 <= a1 and b0 <= b1:
-                vis[f] = True
-                box[f, 0] = int(a0)
-                box[f, 1] = int(a1)
-                box[f, 2] = int(b0)
-                box[f, 3] = int(b1)
-                c += 1
-        count[view] = c
+        count[view] = _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin, eps, vis, box)
     view_start = np.zeros(nv + 1, np.int64)
     for view in range(nv):
         view_start[view + 1] = view_start[view] + count[view]
@@ -136,37 +199,27 @@ def _k_items(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     ibox = np.empty((m, 4), np.int64)
     data = np.empty((m, _NDATA))
     for view in prange(nv):
-        c = count[view]
-        idx = np.empty(c, np.int64)
-        zz = np.empty(c)
-        j = 0
-        for g in range(n):
-            if vis[view * n + g]:
-                idx[j] = g
-                zz[j] = z[view * n + g]
-                j += 1
-        order = _argsort_positive(zz)  # stable: ties keep the Gaussian order, as the reference
-        for j in range(c):
-            g = idx[order[j]]
-            f = view * n + g
-            it = view_start[view] + j
-            flat[it] = f
-            for t in range(4):
-                ibox[it, t] = box[f, t]
-            o = opac[g]
-            data[it, _U] = u[f]
-            data[it, _V] = v[f]
-            data[it, _IU] = 1.0 / vu[f]
-            data[it, _IV] = 1.0 / vv[f]
-            data[it, _Z] = z[f]
-            data[it, _KQ] = 2.0 * np.log(o / amin)
-            data[it, _O] = o
-            data[it, _C0] = feat[g, 0]
-            data[it, _C1] = feat[g, 1]
-            data[it, _C2] = feat[g, 2]
-            data[it, _SP] = feat[g, 3]
-            data[it, _VU] = vu[f]
-            data[it, _VV] = vv[f]
+        _items_fill(view, n, count[view], view_start[view], u, v, vu, vv, z, opac, feat, amin, vis, box, flat, ibox, data)
+    return view_start, flat, ibox, data
+
+
+@njit(**_SER)
+def _k_items_serial(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
+    """``_k_items`` without threads (for a few views, where launching the thread pool costs more than the work)."""
+    kbox = _kbox(opac, amin)
+    vis = np.zeros(nv * n, np.bool_)
+    box = np.empty((nv * n, 4), np.int64)
+    view_start = np.zeros(nv + 1, np.int64)
+    for view in range(nv):
+        view_start[view + 1] = view_start[view] + _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin,
+                                                               eps, vis, box)
+    m = view_start[nv]
+    flat = np.empty(m, np.int64)
+    ibox = np.empty((m, 4), np.int64)
+    data = np.empty((m, _NDATA))
+    for view in range(nv):
+        _items_fill(view, n, view_start[view + 1] - view_start[view], view_start[view], u, v, vu, vv, z, opac, feat, amin,
+                    vis, box, flat, ibox, data)
     return view_start, flat, ibox, data
 
 
@@ -348,6 +401,13 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
             acc[band, it, 9] += a_4
 
 
+@njit(cache=True, fastmath=False, nogil=True)
+def _quad(x, y, z, m00, m01, m02, m11, m12, m22):
+    """r^T M r for the symmetric M (a world-frame diagonal entry of R M R^T; clipped at 0 against rounding)."""
+    v = x * x * m00 + y * y * m11 + z * z * m22 + 2.0 * (x * y * m01 + x * z * m02 + y * z * m12)
+    return v if v > 0.0 else 0.0
+
+
 @njit(**_JIT)
 def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, cy, lam, dil, c0, acc):
     """acc[band, item] += per-pair squared Jacobians: means (3, world), log scale, opacity logit, sh0 (one value for
@@ -415,15 +475,24 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
             vud = data[it, _VU] - dil
             vvd = data[it, _VV] - dil
             zi = 1.0 / f3
+            fxz = fxv * zi
+            fyz = fyv * zi
             uc = u - cxv
             vc = v - cyv
-            m0 = 0.0
-            m1 = 0.0
-            m2 = 0.0
+            # camera-frame sums: M = sum s_all a a^T (a = d alpha / d p_cam), D = sum d3 w a, sw2 = sum w^2;
+            # the world-frame diagonal is diag(R (M + l3 (e_z D^T + D e_z^T + sw2 e_z e_z^T)) R^T) (see the docs)
+            M00 = 0.0
+            M01 = 0.0
+            M02 = 0.0
+            M11 = 0.0
+            M12 = 0.0
+            M22 = 0.0
+            D0 = 0.0
+            D1 = 0.0
+            D2 = 0.0
+            sw2 = 0.0
             e_l = 0.0
             e_o = 0.0
-            e_c = 0.0
-            e_s = 0.0
             e_w = 0.0
             _columns(x0, x1, u, iu, qu, eu)
             r = y0 + ((band - y0) % nb)
@@ -435,6 +504,8 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
                 if qv > kq:
                     continue
                 ov = o * np.exp(-0.5 * qv)
+                gvr = dv * iv
+                hv = dv * dv * iv * iv * vvd
                 xa, xb = _row_range(x0, x1, u, iu, kq, qv)
                 for x in range(xa, xb + 1):
                     p = base + x
@@ -451,7 +522,6 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
                         T[p] = 0.0
                         continue
                     T[p] = tn
-                    du = x + 0.5 - u
                     w = a * tp
                     R0 = C[p, 0] - f0 * w  # sum over the later composited pairs of the pixel
                     R1 = C[p, 1] - f1 * w
@@ -464,13 +534,8 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
                     C[p, 3] = R3
                     C[p, 4] = R4
                     e_w += w
-                    e_c += (c0 * w) ** 2
-                    sp = f4 * (1.0 - f4) * w
-                    e_s += sp * sp
+                    sw2 += w * w
                     if ar > amax:  # the cap is active: d alpha / d theta = 0; only the direct depth term remains
-                        m0 += l3 * (r02 * w) ** 2
-                        m1 += l3 * (r12 * w) ** 2
-                        m2 += l3 * (r22 * w) ** 2
                         continue
                     inv = 1.0 / (1.0 - a)
                     d0 = f0 * tp - R0 * inv
@@ -478,36 +543,40 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
                     d2 = f2 * tp - R2 * inv
                     d3 = f3 * tp - R3 * inv
                     d4 = f4 * tp - R4 * inv
-                    s_nd = l0 * d0 * d0 + l1 * d1 * d1 + l2 * d2 * d2 + l4 * d4 * d4
-                    s_all = s_nd + l3 * d3 * d3
+                    s_all = l0 * d0 * d0 + l1 * d1 * d1 + l2 * d2 * d2 + l3 * d3 * d3 + l4 * d4 * d4
+                    du = x + 0.5 - u
                     gu = ar * du * iu  # d alpha / d u
-                    gv = ar * dv * iv  # d alpha / d v
-                    hs = 0.5 * ar * (du * du * iu * iu * vud + dv * dv * iv * iv * vvd)
-                    a0 = gu * fxv * zi
-                    a1 = gv * fyv * zi
+                    gv = ar * gvr  # d alpha / d v
+                    hs = 0.5 * ar * (du * du * iu * iu * vud + hv)  # sum_V d alpha / d V (V - d)
+                    a0 = gu * fxz
+                    a1 = gv * fyz
                     a2 = -(gu * uc + gv * vc + 2.0 * hs) * zi
-                    j0 = d3 * a0
-                    j1 = d3 * a1
-                    j2 = d3 * a2 + w
-                    w0 = r00 * a0 + r01 * a1 + r02 * a2
-                    w1 = r10 * a0 + r11 * a1 + r12 * a2
-                    w2 = r20 * a0 + r21 * a1 + r22 * a2
-                    k0 = r00 * j0 + r01 * j1 + r02 * j2
-                    k1 = r10 * j0 + r11 * j1 + r12 * j2
-                    k2 = r20 * j0 + r21 * j1 + r22 * j2
-                    m0 += s_nd * w0 * w0 + l3 * k0 * k0
-                    m1 += s_nd * w1 * w1 + l3 * k1 * k1
-                    m2 += s_nd * w2 * w2 + l3 * k2 * k2
-                    e_l += s_all * (2.0 * hs) ** 2
-                    do = ar * (1.0 - o)
-                    e_o += s_all * do * do
-            acc[band, it, 0] += m0
-            acc[band, it, 1] += m1
-            acc[band, it, 2] += m2
-            acc[band, it, 3] += e_l
-            acc[band, it, 4] += e_o
-            acc[band, it, 5] += l0 * e_c
-            acc[band, it, 6] += l4 * e_s
+                    sa0 = s_all * a0
+                    sa1 = s_all * a1
+                    sa2 = s_all * a2
+                    M00 += sa0 * a0
+                    M01 += sa0 * a1
+                    M02 += sa0 * a2
+                    M11 += sa1 * a1
+                    M12 += sa1 * a2
+                    M22 += sa2 * a2
+                    dw = d3 * w
+                    D0 += dw * a0
+                    D1 += dw * a1
+                    D2 += dw * a2
+                    e_l += s_all * hs * hs
+                    e_o += s_all * ar * ar
+            M02 += l3 * D0
+            M12 += l3 * D1
+            M22 += l3 * (2.0 * D2 + sw2)
+            acc[band, it, 0] += _quad(r00, r01, r02, M00, M01, M02, M11, M12, M22)
+            acc[band, it, 1] += _quad(r10, r11, r12, M00, M01, M02, M11, M12, M22)
+            acc[band, it, 2] += _quad(r20, r21, r22, M00, M01, M02, M11, M12, M22)
+            acc[band, it, 3] += 4.0 * e_l
+            acc[band, it, 4] += e_o * (1.0 - o) * (1.0 - o)
+            acc[band, it, 5] += l0 * c0 * c0 * sw2
+            sp = f4 * (1.0 - f4)
+            acc[band, it, 6] += l4 * sp * sp * sw2
             acc[band, it, 7] += e_w
 
 
@@ -521,8 +590,9 @@ class Raster:
         self.nb = num_bands(vn, self.h)
         self.threads = int(cfg.kernel_threads)
         d = lambda t: np.ascontiguousarray(t.detach().reshape(-1).numpy(), dtype=np.float64)  # noqa: E731
+        items = _k_items if vn >= 8 else _k_items_serial
         with _threads(self.threads):
-            self.view_start, self.flat, self.box, self.data = _k_items(
+            self.view_start, self.flat, self.box, self.data = items(
                 vn, n, self.h, self.w, d(proj.u), d(proj.v), d(proj.var_u), d(proj.var_v), d(proj.z), d(opacity),
                 feat, float(cfg.near), float(cfg.alpha_min), 1e-3,
             )
@@ -683,6 +753,8 @@ def warm_up(force: bool = False) -> float:
     out = render_numba(g, cams, cfg)
     (out.rgb.sum() + out.depth.sum() + out.semantic.sum() + out.alpha.sum()).backward()
     fisher_numba(g, cams, 1.0, 1.0, 1.0, cfg)
+    many = Cameras.from_poses(np.stack([np.eye(4)] * 8), CameraIntrinsics(8, 6, 10.0, 10.0, 4.0, 3.0), torch.float64)
+    fisher_numba(g, many, 1.0, 1.0, 1.0, cfg)  # the threaded item kernel (>= 8 views)
     _WARM = True
     return time.perf_counter() - t0
 

@@ -1,0 +1,50 @@
+"""Ranking fidelity on a real fixed YCB scene (slow): the default candidate resolution ranks the 128 candidates
+as the 128 px reference does (Spearman >= 0.95 and the same best view), for the FisherRF score and the
+grasp-weighted ActiveGrasp score; and the grasp points keep the target's Gaussians."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.slow
+
+SCENES = Path(__file__).resolve().parent.parent / "assets" / "scenes" / "ycb"
+
+
+@pytest.fixture(scope="module")
+def scene_map(ycb_world):  # ycb_world (tests/conftest.py): skips locally without YCB data, fails in CI
+    from activegrasp_env.protocol import ProtocolConfig, candidate_view_poses, initial_view_poses
+    from activegrasp_env.scene import Scene
+
+    from policies.gsmap.train import GaussianMapper
+
+    ycb_world.load_scene(Scene.load(SCENES / "0001.json"))
+    proto = ProtocolConfig()
+    cands = candidate_view_poses(np.asarray(ycb_world.target_position()), proto, np.random.default_rng(0))
+    views = [ycb_world.render(p) for p in initial_view_poses(proto)] + [ycb_world.render(cands[i]) for i in (5, 40)]
+    m = GaussianMapper()
+    for v in views:  # the paper's 2 initial views + 2 candidate views
+        m.add_view(v)
+    return m, cands, views[0].intrinsics
+
+
+def test_default_resolution_ranks_like_128px(scene_map):
+    from policies.gsmap.config import FisherConfig
+    from policies.gsmap.fidelity import ranking_fidelity
+    from policies.gsmap.fisher import training_precision
+
+    m, cands, k = scene_map
+    g = m.map.detach()
+    width = FisherConfig().candidate_width
+    assert width < 128
+    r = ranking_fidelity(g, m.taken_views, cands, k, width)
+    print(f"\nscene 0001, {width} px vs 128 px: {r}")
+    for name, a in r.items():
+        assert a.faithful(0.95), (name, a)
+        assert a.top5 >= 3, (name, a)
+    # the unconstrained Gaussians are few and are left out explicitly
+    hd = training_precision(g, m.taken_views, FisherConfig())
+    frac = 1.0 - float(hd["constrained"].mean())
+    assert 0.0 < frac < 0.2, frac
