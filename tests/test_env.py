@@ -247,6 +247,7 @@ def test_check_env_procedural_without_warnings():
         env.close()
 
 
+@pytest.mark.slow
 def test_check_env_ycb_without_warnings(ycb_dir):
     env = gym.make("ActiveGrasp-YCB-v0", num_candidates=16, object_set_kwargs={"root": ycb_dir})
     try:
