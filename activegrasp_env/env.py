@@ -8,7 +8,6 @@ See the README for the observation and action tables and the ``info`` keys.
 """
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -18,19 +17,14 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
-from .config import GRIPPERS, RENDERERS, CameraConfig, SceneConfig, WorldConfig
-from .objects import OBJECT_SETS
+from .env_config import EnvConfig
 from .observation import observation_space, workspace_bounds
-from .protocol import ProtocolConfig, candidate_view_poses, initial_view_poses
+from .protocol import candidate_view_poses, initial_view_poses
 from .scene import Scene, ScenePool, shipped_pool_dir
 from .types import Outcome, RGBDView
 
 GRASP_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw", "width")
 VIEW, GRASP = 0, 1
-SCENE_SOURCES = ("auto", "pool", "generate")
-"""Where a reset without a ``scene`` option gets its scene (see :class:`ActiveGraspEnv`)."""
-MIN_IMAGE_SIZE = 256
-"""Smallest image side the camera renders (``CameraConfig``)."""
 MAX_EPISODE_STEPS = 129
 """``max_episode_steps`` of the registered ids: room for a view budget of up to 128 (the default number of
 candidates) plus the grasp. The env ends every episode by itself within ``view_budget + 1`` steps, so the
@@ -47,124 +41,37 @@ OUTCOME_DEFINITIONS = {
 """``outcome_reason`` when the grasp executor gives no reason of its own: the outcome's definition."""
 
 
-def _int_arg(name: str, value, low: int, high: int | None = None) -> int:
-    """``value`` as an int in [low, high]; otherwise ValueError naming the argument and its allowed values."""
-    allowed = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
-    if value < low or (high is not None and value > high):
-        raise ValueError(f"{name} must be {allowed}, got {value}")
-    return int(value)
-
-
-def _image_size_arg(image_size) -> tuple[int, int]:
-    """``image_size`` as (width, height); ValueError naming ``image_size`` and the allowed values otherwise."""
-    allowed = f"an int >= {MIN_IMAGE_SIZE} or a (width, height) pair of ints >= {MIN_IMAGE_SIZE} (the camera's smallest resolution)"
-    if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, (bool, np.bool_)):
-        size = (int(image_size), int(image_size))
-    elif (
-        isinstance(image_size, (tuple, list))
-        and len(image_size) == 2
-        and all(isinstance(s, (int, np.integer)) and not isinstance(s, (bool, np.bool_)) for s in image_size)
-    ):
-        size = (int(image_size[0]), int(image_size[1]))
-    else:
-        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
-    if min(size) < MIN_IMAGE_SIZE:
-        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
-    return size
-
-
 class ActiveGraspEnv(gym.Env, EzPickle):
     """Active grasping in clutter with a Franka Panda and a wrist RGB-D camera (see module docstring).
 
-    Parameters (every argument error names the argument and its allowed values):
-
-    * ``object_set``: ``"procedural"`` (objects shipped with pybullet) or ``"ycb"`` (needs the YCB data).
-    * ``num_objects``: objects per generated scene, >= 1.
-    * ``num_initial_views``: 1 or 2 of the protocol's fixed initial views.
-    * ``view_budget``: view actions allowed before the grasp, >= 0.
-    * ``num_candidates``: candidate views offered per episode, >= 1.
-    * ``image_size``: side (or ``(width, height)``) of the rendered images, >= 256.
-    * ``renderer``: ``"tiny"`` (CPU, deterministic) or ``"egl"``.
-    * ``max_grasps``: rows of the grasp action (the ranked list), >= 1; more rows are refused.
-    * ``view_cost``: reward subtracted per view step (finite).
-    * ``gripper``: ``"arm"`` (the wrist camera rides on the arm, so the env needs it).
-    * ``object_set_kwargs``: extra arguments of the object set (e.g. ``{"root": ycb_dir}``).
-    * ``render_mode``: None or ``"rgb_array"`` (a third-person image).
-    * ``scene_source``: where a reset without a ``scene`` option gets its scene. ``"pool"``: a scene of the
-      shipped pool of pre-generated scenes (``assets/scenes/pool/<set>``), its index drawn from the env's
-      seeded ``np_random`` (fast: a YCB scene loads in ~0.15 s where generating it takes ~2.5 s);
-      ``"generate"``: drop and settle a new scene from a seed drawn from ``np_random`` (unlimited
-      variety); ``"auto"`` (default): the pool when it fits the settings (same object set and
-      ``num_objects``, every object available), else generation. ``info["scene_source"]`` says which.
-    * ``scene_pool``: directory of another scene pool (with an ``index.json``, as written by
-      ``python -m benchmarks.make_scenes``); default: the shipped pool of ``object_set``.
+    Settings: an :class:`~activegrasp_env.env_config.EnvConfig` (every field documented there), given as
+    ``config`` and/or as keyword arguments merged into it strictly (``gym.make`` kwargs arrive this way):
+    ``ActiveGraspEnv(view_budget=3)``, ``ActiveGraspEnv(EnvConfig(object_set="ycb"), view_budget=3)``. An
+    unknown key is an error naming the allowed ones; every value error names the field and its allowed values.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
 
-    def __init__(
-        self,
-        object_set: str = "procedural",
-        num_objects: int = 10,
-        num_initial_views: int = 2,
-        view_budget: int = 2,
-        num_candidates: int = 128,
-        image_size: int | tuple[int, int] = 256,
-        renderer: str = "tiny",
-        max_grasps: int = 16,
-        view_cost: float = 0.0,
-        gripper: str = "arm",
-        object_set_kwargs: dict | None = None,
-        render_mode: str | None = None,
-        scene_source: str = "auto",
-        scene_pool: str | Path | None = None,
-    ):
-        EzPickle.__init__(
-            self, object_set, num_objects, num_initial_views, view_budget, num_candidates, image_size,
-            renderer, max_grasps, view_cost, gripper, object_set_kwargs, render_mode, scene_source, scene_pool,
-        )
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if object_set not in OBJECT_SETS:
-            raise ValueError(f"object_set must be one of {OBJECT_SETS}, got {object_set!r}")
-        if renderer not in RENDERERS:
-            raise ValueError(f"renderer must be one of {RENDERERS}, got {renderer!r}")
-        if gripper != "arm":
-            hint = " ('free_hand' has no arm to carry the wrist camera; use World(WorldConfig(gripper='free_hand')) directly)"
-            raise ValueError(f"gripper must be 'arm' for the env, got {gripper!r}" + (hint if gripper in GRIPPERS else ""))
-        if scene_source not in SCENE_SOURCES:
-            raise ValueError(f"scene_source must be one of {SCENE_SOURCES}, got {scene_source!r}")
-        num_objects = _int_arg("num_objects", num_objects, 1)
-        num_initial_views = _int_arg("num_initial_views", num_initial_views, 1, 2)
-        view_budget = _int_arg("view_budget", view_budget, 0)
-        num_candidates = _int_arg("num_candidates", num_candidates, 1)
-        max_grasps = _int_arg("max_grasps", max_grasps, 1)
-        if isinstance(view_cost, bool) or not isinstance(view_cost, (int, float, np.integer, np.floating)) or not math.isfinite(view_cost):
-            raise ValueError(f"view_cost must be a finite number, got {view_cost!r}")
-        if object_set_kwargs is not None and not isinstance(object_set_kwargs, dict):
-            raise ValueError(f"object_set_kwargs must be a dict or None, got {type(object_set_kwargs).__name__}")
-        w, h = _image_size_arg(image_size)
-        self.render_mode = render_mode
-        self.view_budget = view_budget
-        self.max_grasps = max_grasps
-        self.view_cost = float(view_cost)
-        base = ProtocolConfig()
-        self.protocol = ProtocolConfig(initial_eyes=base.initial_eyes[:num_initial_views], num_candidates=num_candidates)
-        self.world_config = WorldConfig(
-            object_set=object_set,
-            object_set_kwargs=dict(object_set_kwargs or {}),
-            gripper=gripper,
-            camera=CameraConfig(width=w, height=h, renderer=renderer),
-            scene=SceneConfig(num_objects=num_objects),
-        )
+    def __init__(self, config: EnvConfig | dict | None = None, **kwargs: Any):
+        cfg = EnvConfig.merge(config, **kwargs)
+        EzPickle.__init__(self, cfg)
+        self.config = cfg
+        """The env's settings (an :class:`~activegrasp_env.env_config.EnvConfig`)."""
+        w, h = cfg.width_height
+        self.render_mode = cfg.render_mode
+        self.view_budget = cfg.view_budget
+        self.max_grasps = cfg.max_grasps
+        self.view_cost = cfg.view_cost
+        self.protocol = cfg.protocol()
+        self.world_config = cfg.world_config()
+        num_candidates = cfg.num_candidates
+        scene_source, scene_pool = cfg.scene_source, cfg.scene_pool
         self.scene_source = scene_source
         self.scene_pool: ScenePool | None = self._open_pool(scene_source, scene_pool)
         """The scene pool seeded resets draw from (None: scenes are generated)."""
         self._pool_checked = False
         self._world = None  # created lazily, so constructing (and pickling) an env is cheap
-        self.num_slots = num_initial_views + self.view_budget
+        self.num_slots = cfg.num_initial_views + self.view_budget
         self.workspace = workspace_bounds(self.world_config.table, self.world_config.grasp)
         """(low, high) corners of the box the target centroid estimate is clipped to (table x/y, grasp z range)."""
         self.observation_space = observation_space(

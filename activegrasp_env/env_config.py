@@ -1,0 +1,163 @@
+"""``EnvConfig``: everything that defines an ``ActiveGrasp-*-v0`` env, as one validated dataclass.
+
+``gym.make(id, **kwargs)`` and ``ActiveGraspEnv(config, **kwargs)`` merge keyword arguments into the
+defaults (or into a given config) strictly: an unknown key is an error that names the allowed ones and
+the closest match. Every value error names the field and its allowed values.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .config import GRIPPERS, RENDERERS, CameraConfig, SceneConfig, WorldConfig
+from .objects import OBJECT_SETS
+from .protocol import ProtocolConfig
+
+SCENE_SOURCES = ("auto", "pool", "generate")
+"""Where a reset without a ``scene`` option gets its scene (see :attr:`EnvConfig.scene_source`)."""
+RENDER_MODES = ("rgb_array",)
+MIN_IMAGE_SIZE = 256
+"""Smallest image side the camera renders (``CameraConfig``)."""
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """The settings of one env; see the module docstring for how keyword arguments merge into it."""
+
+    object_set: str = "procedural"
+    """``"procedural"`` (objects shipped with pybullet, works offline) or ``"ycb"`` (needs the YCB data)."""
+    num_objects: int = 10
+    """Objects per generated scene, >= 1."""
+    num_initial_views: int = 2
+    """1 or 2 of the protocol's fixed initial views."""
+    view_budget: int = 2
+    """View actions allowed before the grasp, >= 0."""
+    num_candidates: int = 128
+    """Candidate views offered per episode, >= 1."""
+    image_size: int | tuple[int, int] = 256
+    """Side (or ``(width, height)``) of the rendered images, >= 256."""
+    renderer: str = "tiny"
+    """``"tiny"`` (CPU, deterministic) or ``"egl"``."""
+    max_grasps: int = 16
+    """Rows of the grasp action (the ranked list), >= 1; more rows are refused."""
+    view_cost: float = 0.0
+    """Reward subtracted per view step (finite)."""
+    gripper: str = "arm"
+    """``"arm"``: the wrist camera rides on the arm, so the env needs it."""
+    object_set_kwargs: dict = field(default_factory=dict)
+    """Extra arguments of the object set (e.g. ``{"root": ycb_dir}``)."""
+    render_mode: str | None = None
+    """None or ``"rgb_array"`` (a third-person image)."""
+    scene_source: str = "auto"
+    """Where a reset without a ``scene`` option gets its scene. ``"pool"``: a scene of the shipped pool of
+    pre-generated scenes (``assets/scenes/pool/<set>``), its index drawn from the env's seeded ``np_random``
+    (fast: a YCB scene loads in ~0.15 s where generating it takes ~2.5 s); ``"generate"``: drop and settle a
+    new scene from a seed drawn from ``np_random`` (unlimited variety); ``"auto"``: the pool when it fits
+    the settings (same object set and ``num_objects``, every object available), else generation."""
+    scene_pool: str | Path | None = None
+    """Directory of another scene pool (with an ``index.json``, as written by ``python -m
+    benchmarks.make_scenes``); default: the shipped pool of ``object_set``."""
+
+    def __post_init__(self) -> None:
+        _choice("object_set", self.object_set, OBJECT_SETS)
+        _choice("renderer", self.renderer, RENDERERS)
+        _choice("scene_source", self.scene_source, SCENE_SOURCES)
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {list(RENDER_MODES)}, got {self.render_mode!r}")
+        if self.gripper != "arm":
+            hint = " ('free_hand' has no arm to carry the wrist camera; use World(WorldConfig(gripper='free_hand')) directly)"
+            raise ValueError(f"gripper must be 'arm' for the env, got {self.gripper!r}" + (hint if self.gripper in GRIPPERS else ""))
+        for name, low, high in (("num_objects", 1, None), ("num_initial_views", 1, 2), ("view_budget", 0, None),
+                                ("num_candidates", 1, None), ("max_grasps", 1, None)):
+            object.__setattr__(self, name, _int_field(name, getattr(self, name), low, high))
+        v = self.view_cost
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
+            raise ValueError(f"view_cost must be a finite number, got {v!r}")
+        object.__setattr__(self, "view_cost", float(v))
+        if self.object_set_kwargs is None:
+            object.__setattr__(self, "object_set_kwargs", {})
+        if not isinstance(self.object_set_kwargs, dict):
+            raise ValueError(f"object_set_kwargs must be a dict or None, got {type(self.object_set_kwargs).__name__}")
+        object.__setattr__(self, "image_size", _image_size_field(self.image_size))
+
+    # -- merging ------------------------------------------------------------------------------------------------
+    @classmethod
+    def merge(cls, config: "EnvConfig | dict[str, Any] | None" = None, **overrides: Any) -> "EnvConfig":
+        """``config`` (or the defaults) with ``overrides`` applied; an unknown key raises, naming the allowed ones."""
+        if isinstance(config, EnvConfig):
+            base = dataclasses.asdict(config)
+        elif config is None or isinstance(config, dict):
+            base = dict(config or {})
+        else:
+            raise TypeError(f"config must be an EnvConfig, a dict or None, got {type(config).__name__}")
+        values = {**base, **overrides}
+        allowed = [f.name for f in dataclasses.fields(cls)]
+        unknown = [k for k in values if k not in allowed]
+        if unknown:
+            hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, allowed, n=1)) else repr(k)
+                     for k in unknown]
+            raise ValueError(f"unknown env option(s) {', '.join(hints)}; allowed: {allowed}")
+        return cls(**values)
+
+    # -- derived configs --------------------------------------------------------------------------------------------
+    @property
+    def width_height(self) -> tuple[int, int]:
+        """(width, height) of the rendered images."""
+        return self.image_size  # type: ignore[return-value]
+
+    def world_config(self) -> WorldConfig:
+        """The simulated world these settings ask for."""
+        w, h = self.width_height
+        return WorldConfig(
+            object_set=self.object_set,
+            object_set_kwargs=dict(self.object_set_kwargs),
+            gripper=self.gripper,
+            camera=CameraConfig(width=w, height=h, renderer=self.renderer),
+            scene=SceneConfig(num_objects=self.num_objects),
+        )
+
+    def protocol(self) -> ProtocolConfig:
+        """The trial protocol: the first ``num_initial_views`` fixed views and ``num_candidates`` candidates."""
+        base = ProtocolConfig()
+        return ProtocolConfig(initial_eyes=base.initial_eyes[: self.num_initial_views], num_candidates=self.num_candidates)
+
+
+def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
+    if value not in allowed:
+        close = difflib.get_close_matches(str(value), allowed, n=1)
+        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}{hint}")
+
+
+def _int_field(name: str, value, low: int, high: int | None = None) -> int:
+    """``value`` as an int in [low, high]; otherwise ValueError naming the field and its allowed values."""
+    allowed = f"an integer >= {low}" if high is None else f"an integer in [{low}, {high}]"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name} must be {allowed}, got {value!r} ({type(value).__name__})")
+    if value < low or (high is not None and value > high):
+        raise ValueError(f"{name} must be {allowed}, got {value}")
+    return int(value)
+
+
+def _image_size_field(image_size) -> tuple[int, int]:
+    """``image_size`` as (width, height); ValueError naming ``image_size`` and the allowed values otherwise."""
+    allowed = f"an int >= {MIN_IMAGE_SIZE} or a (width, height) pair of ints >= {MIN_IMAGE_SIZE} (the camera's smallest resolution)"
+    if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, (bool, np.bool_)):
+        size = (int(image_size), int(image_size))
+    elif (
+        isinstance(image_size, (tuple, list))
+        and len(image_size) == 2
+        and all(isinstance(s, (int, np.integer)) and not isinstance(s, (bool, np.bool_)) for s in image_size)
+    ):
+        size = (int(image_size[0]), int(image_size[1]))
+    else:
+        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
+    if min(size) < MIN_IMAGE_SIZE:
+        raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
+    return size
