@@ -40,6 +40,33 @@ def _rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+class PeakRSS:
+    """Peak resident memory of this process during a ``with`` block (sampled every 2 ms by a thread)."""
+
+    def __enter__(self):
+        import threading
+
+        import psutil
+
+        self._proc = psutil.Process()
+        self.start = self.peak = self._proc.memory_info().rss / 2**20
+        self._stop = threading.Event()
+
+        def sample():
+            while not self._stop.is_set():
+                self.peak = max(self.peak, self._proc.memory_info().rss / 2**20)
+                self._stop.wait(0.002)
+
+        self._t = threading.Thread(target=sample, daemon=True)
+        self._t.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._t.join()
+        self.peak = max(self.peak, self._proc.memory_info().rss / 2**20)
+
+
 def _median_time(fn, repeats: int) -> float:
     ts = []
     for _ in range(repeats):
@@ -78,7 +105,7 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
     """Section 1: the kernel and the reference side by side on real maps of several sizes."""
     from policies.gsmap.config import MapConfig, RenderConfig, TrainConfig
     from policies.gsmap.fisher import candidate_fisher, training_precision
-    from policies.gsmap.train import GaussianMapper
+    from policies.gsmap.train import GaussianMapper, deterministic_torch
 
     cfg = MapConfig(train=TrainConfig(max_gaussians=max(sizes)))
     big = GaussianMapper(cfg)
@@ -91,8 +118,8 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
           f"evenly subsampled; Fisher = 128 candidates at {fc.candidate_width} px + H_D of 4 views at "
           f"{fc.precision_width} px (all parameters); train step = forward + loss + backward at {tc.train_width} px "
           f"({_load()}; kernel: median of {repeats}, reference: median of {ref_repeats})")
-    print(f"   {'N':>6} | {'Fisher ref':>10} {'kernel':>8} {'ratio':>6} | {'step ref':>9} {'kernel':>8} {'ratio':>6}")
-    rss_kernel = 0.0
+    print(f"   {'N':>6} | {'Fisher ref':>10} {'kernel':>8} {'ratio':>6} | {'step ref':>9} {'kernel':>8} {'ratio':>6} | "
+          f"peak memory of one Fisher call: ref / kernel")
     for n in sizes:
         g = _subsample(big.map.detach(), n)
         row = {}
@@ -108,14 +135,14 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
                     p.grad = None
                 m._loss(m.views[-1]).backward()
 
-            with torch.no_grad():
-                fisher()  # first call outside the timing (allocator, caches)
-            row[be] = (_median_time(fisher, reps), _median_time(step, max(reps, 3)))
-            if be == "numba":
-                rss_kernel = max(rss_kernel, _rss_mib())
-        (fk, sk), (fr, sr) = row["numba"], row["torch"]
-        print(f"   {len(g):>6} | {fr:>9.2f}s {fk:>7.2f}s {fr / fk:>5.1f}x | {sr:>8.3f}s {sk:>7.3f}s {sr / sk:>5.1f}x")
-    print(f"   peak RSS after the kernel runs: {rss_kernel:.0f} MiB; after the reference runs: {_rss_mib():.0f} MiB")
+            with deterministic_torch(tc.num_threads, tc.deterministic):  # as in GaussianMapper.add_view
+                with PeakRSS() as mem:
+                    fisher()  # first call outside the timing (allocator, caches)
+                t_step = _median_time(step, max(reps, 3))
+            row[be] = (_median_time(fisher, reps), t_step, mem.peak - mem.start)
+        (fk, sk, mk), (fr, sr, mr) = row["numba"], row["torch"]
+        print(f"   {len(g):>6} | {fr:>9.2f}s {fk:>7.2f}s {fr / fk:>5.1f}x | {sr:>8.3f}s {sk:>7.3f}s {sr / sk:>5.1f}x | "
+              f"+{mr:.0f} / +{mk:.0f} MiB")
 
 
 def fidelity_table(views: list[SceneViews], width: int) -> None:

@@ -135,10 +135,10 @@ def test_kernel_fisher_matches_reference_on_cap_stack():
 
 def test_kernel_batches_bands_and_threads():
     g = _map(300, 4)
-    # one tall view: 16 interleaved row bands; 20 views: one band each
+    # one tall view: 4 interleaved row bands; 20 views: one band each
     one = _cams(torch.float64, 30, 50, n=1)
     many = _cams(torch.float64, 24, 18, n=20)
-    assert kernel.num_bands(1, 50) == 16 and kernel.num_bands(20, 18) == 1
+    assert kernel.num_bands(1, 50) == 4 and kernel.num_bands(20, 18) == 1
     for cams in (one, many):
         ref = render(g, cams, REF)
         a = render(g, cams, dataclasses.replace(KER, kernel_threads=1))

@@ -13,29 +13,46 @@ of prefix sums.
 Design
 ------
 * Everything inside the kernels is **float64** (inputs are converted; outputs are cast back to the
-  map's dtype). The loops are scalar (one pixel, one pair at a time), where float64 costs the same as
-  float32 on x86, and it makes a float64 map agree with the float64 reference to ~1e-12 (tested), so a
-  float32 comparison only measures the reference's own float32 rounding. One signature per kernel
-  also means one compilation.
+  map's dtype). The loops are scalar (one pair at a time), where float64 costs the same as float32 on
+  x86, and it makes a float64 map agree with the float64 reference to ~1e-12 (tested), so a float32
+  comparison only measures the reference's own float32 rounding. One signature per kernel also means
+  one compilation.
+* ``_k_items`` (threaded over views) finds the visible items exactly as the reference does, sorts each
+  view's items by z (a stable radix sort, so ties keep the Gaussian order as ``torch.argsort(stable=True)``)
+  and packs their data. It also tabulates the separable factors of alpha: per box column
+  ``qu = du^2 / Vu`` and ``exp(-qu / 2)``, per box row ``qv`` and ``exp(-qv / 2)`` and the row's column
+  range that can pass the skip test (the ellipse's chord, widened by 1e-3 px); so per pair only
+  ``q = qu + qv`` (the reference's expression), the exact skip test ``q > 2 ln(o / alpha_min)`` and one
+  product ``alpha = (o e^{-qv/2}) e^{-qu/2}`` remain. The exponentials along a side come from the exact
+  recurrence ``e_{k+1} = e_k exp(-(d_k + 1/2) / V)`` (relative rounding < 1e-13).
+* Compositing is in *splat order*: a work unit walks its view's items front to back and updates a
+  per-pixel state (transmittance, running sums); a pixel whose transmittance would drop below
+  ``transmittance_min`` is marked terminated (T = 0) and skipped from then on. This is exactly the
+  per-pixel front-to-back loop of the reference, without building per-pixel lists.
 * Work is split into units ``(view, band)``: a band is every ``nb``-th image row of one view
-  (interleaved, so the rows of an object in the image centre are spread over all units). A unit
-  builds its own per-pixel lists (CSR: for every pixel, the items whose bounding box covers it, in
-  the view's depth order) and walks its pixels. ``nb`` depends only on the number of views and the
-  image height, never on the thread count, and units are scheduled with chunk size 1 over
-  ``prange`` (dynamic), so results are bitwise independent of the number of threads.
-* Backward and Fisher accumulate per-item sums into ``acc[band, item]``: one unit owns its slice,
-  so there are no races and no atomics; the bands are summed in a fixed order afterwards.
-* Per pixel, backward and Fisher first composite front to back into a small scratch list (item,
-  alpha, raw alpha, T, du, dv), then walk it back to front accumulating the suffix sums
-  ``R_k = sum_{j>k} f_j w_j``: ``d out / d alpha_k = f_k T_k - R_k / (1 - alpha_k)``.
-* The backward returns gradients with respect to the screen-space quantities (u, v, Vu, Vv, z per
-  (view, Gaussian); opacity, colour, target probability per Gaussian); ``_Rasterize`` is a
-  ``torch.autograd.Function``, so the trainer's ``loss.backward()`` works unchanged.
-* Compilation: every kernel is ``@njit(parallel=True, cache=True, fastmath=False)``; the machine
-  code is cached on disk (``__pycache__`` next to this file, or ``$NUMBA_CACHE_DIR``), so only the
-  very first process on a machine compiles (about a minute on 2 cores). ``warm_up()`` loads (or
-  compiles) all kernels by running them on a tiny scene; ``GaussianMapper`` calls it once per process
-  at construction, so neither compilation nor cache loading lands in a decision.
+  (interleaved, so an object in the image centre is spread over all units); ``nb`` = 4 for one view (the
+  training step), 1 for >= 4 views (candidates). ``nb`` depends only on the number of views and the
+  image height, never on the thread count, so results are bitwise independent of it (tested).
+* Backward and Fisher accumulate per-item sums in registers while walking one item, then add them to
+  ``acc[band, item]``: a unit owns its slice, so there are no races and no atomics; the bands are summed
+  in a fixed order afterwards.
+* Backward: the forward's outputs are the totals, so the suffix sums come for free:
+  ``d loss / d alpha_k = S_k T_k - (G . out - sum_{j<=k} S_j w_j) / (1 - alpha_k)`` with ``S_k = G . f_k``.
+  It returns gradients with respect to the screen-space quantities (u, v, Vu, Vv, z per (view,
+  Gaussian); opacity, colour, target probability per Gaussian); ``_Rasterize`` is a
+  ``torch.autograd.Function``, and torch autograd chains them through ``render.project``, so the
+  trainer's ``loss.backward()`` works unchanged.
+* Fisher: pass 1 composites the per-pixel totals ``C_b`` (5 channels), pass 2 recomposites and uses
+  ``R_k = C_b - sum_{j<=k} f_j w_j``. The world-frame diagonal of the means is accumulated as a
+  camera-frame 3x3 matrix per item and rotated once per item: ``diag(R M R^T)``.
+* Threads: numba's ``workqueue`` layer (set unless ``$NUMBA_THREADING_LAYER`` says otherwise; see
+  below), ``RenderConfig.kernel_threads`` threads (0: all cores).
+* Compilation: every kernel is ``@njit(parallel=True, cache=True, fastmath=False)`` (the per-view
+  helpers are plain ``@njit(cache=True)``); the machine code is cached on disk (``__pycache__`` next to
+  this file, or ``$NUMBA_CACHE_DIR``), so only the first process on a machine compiles (about 40 s
+  on 2 cores). ``warm_up()`` loads (or compiles) every kernel by running it on a tiny scene;
+  ``GaussianMapper`` calls it once per process at construction (about 0.4-1 s from the cache), so
+  neither compilation nor cache loading lands in a decision.
 """
 from __future__ import annotations
 
@@ -60,12 +77,12 @@ from .config import RenderConfig
 from .gaussians import SH_C0, GaussianMap
 
 _JIT = dict(parallel=True, cache=True, fastmath=False, nogil=True)
-_BANDS_TARGET = 16
-"""Units per call are about max(V, 16): one view is split into 16 interleaved row bands."""
+_BANDS_TARGET = 4
+"""Units per call are about max(V, 4): one view is split into 4 interleaved row bands (2 per core here)."""
 
 
 def num_bands(num_views: int, height: int) -> int:
-    """Row bands per view: ~16 units in all for a few views, 1 band per view for many (independent of threads)."""
+    """Row bands per view: ~4 units in all for a few views, 1 band per view for many (independent of threads)."""
     return int(max(1, min(height, math.ceil(_BANDS_TARGET / max(1, num_views)))))
 
 
@@ -119,8 +136,10 @@ def _kbox(opac, amin):
 
 @njit(**_SER)
 def _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin, eps, vis, box):
-    """Phase 1 of ``_k_items`` for one view: visibility and boxes; returns the number of visible items."""
+    """Phase 1 of ``_k_items`` for one view: visibility and boxes; returns (items, box columns, box rows)."""
     c = 0
+    nc = 0
+    nr = 0
     for g in range(n):
         f = view * n + g
         o = opac[g]
@@ -140,12 +159,17 @@ def _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin, eps, vi
             box[f, 2] = int(b0)
             box[f, 3] = int(b1)
             c += 1
-    return c
+            nc += int(a1 - a0) + 1
+            nr += int(b1 - b0) + 1
+    return c, nc, nr
 
 
 @njit(**_SER)
-def _items_fill(view, n, c, i0, u, v, vu, vv, z, opac, feat, amin, vis, box, flat, ibox, data):
-    """Phase 2 of ``_k_items`` for one view: depth order and the packed per-item data."""
+def _items_fill(view, n, c, i0, c0, r0, u, v, vu, vv, z, opac, feat, amin, vis, box,
+                flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx):
+    """Phase 2 of ``_k_items`` for one view: depth order, packed per-item data, and the separable factors of
+    alpha = o e^{-qv/2} e^{-qu/2} per box column (qu = du^2 / Vu) and box row (qv = dv^2 / Vv), with each row's
+    column range that can pass q <= kq (the ellipse's chord widened by 1e-3 px; the exact test is still made)."""
     idx = np.empty(c, np.int64)
     zz = np.empty(c)
     j = 0
@@ -155,6 +179,8 @@ def _items_fill(view, n, c, i0, u, v, vu, vv, z, opac, feat, amin, vis, box, fla
             zz[j] = z[view * n + g]
             j += 1
     order = _argsort_positive(zz)  # stable: ties keep the Gaussian order, as the reference
+    cpos = c0
+    rpos = r0
     for j in range(c):
         g = idx[order[j]]
         f = view * n + g
@@ -163,12 +189,15 @@ def _items_fill(view, n, c, i0, u, v, vu, vv, z, opac, feat, amin, vis, box, fla
         for t in range(4):
             ibox[it, t] = box[f, t]
         o = opac[g]
+        iu = 1.0 / vu[f]
+        iv = 1.0 / vv[f]
+        kq = 2.0 * np.log(o / amin)
         data[it, _U] = u[f]
         data[it, _V] = v[f]
-        data[it, _IU] = 1.0 / vu[f]
-        data[it, _IV] = 1.0 / vv[f]
+        data[it, _IU] = iu
+        data[it, _IV] = iv
         data[it, _Z] = z[f]
-        data[it, _KQ] = 2.0 * np.log(o / amin)
+        data[it, _KQ] = kq
         data[it, _O] = o
         data[it, _C0] = feat[g, 0]
         data[it, _C1] = feat[g, 1]
@@ -176,6 +205,57 @@ def _items_fill(view, n, c, i0, u, v, vu, vv, z, opac, feat, amin, vis, box, fla
         data[it, _SP] = feat[g, 3]
         data[it, _VU] = vu[f]
         data[it, _VV] = vv[f]
+        x0, x1, y0, y1 = box[f, 0], box[f, 1], box[f, 2], box[f, 3]
+        uf = u[f]
+        # exp(-qu/2) along the columns by the exact recurrence e_{k+1} = e_k exp(-(du_k + 1/2) / Vu) (3 exps per
+        # box side instead of one per column; relative rounding < 1e-13 for any box width used here)
+        cstart[it] = cpos
+        du = x0 + 0.5 - uf
+        e = np.exp(-0.5 * du * du * iu)
+        ratio = np.exp(-(du + 0.5) * iu)
+        step = np.exp(-iu)
+        for x in range(x0, x1 + 1):
+            du = x + 0.5 - uf
+            cq[cpos] = du * du * iu
+            ce[cpos] = e
+            e *= ratio
+            ratio *= step
+            cpos += 1
+        rstart[it] = rpos
+        dv = y0 + 0.5 - v[f]
+        e = np.exp(-0.5 * dv * dv * iv)
+        ratio = np.exp(-(dv + 0.5) * iv)
+        step = np.exp(-iv)
+        for y in range(y0, y1 + 1):
+            dv = y + 0.5 - v[f]
+            qv = dv * dv * iv
+            rq[rpos] = qv
+            re[rpos] = e
+            e *= ratio
+            ratio *= step
+            if qv > kq:  # q >= qv for every pixel of the row
+                rx[rpos, 0] = 1
+                rx[rpos, 1] = 0
+            else:
+                ext = np.sqrt((kq - qv) / iu)
+                rx[rpos, 0] = int(max(float(x0), np.ceil(uf - 0.5 - ext - 1e-3)))
+                rx[rpos, 1] = int(min(float(x1), np.floor(uf - 0.5 + ext + 1e-3)))
+            rpos += 1
+
+
+@njit(**_SER)
+def _alloc_items(nv, count, ccount, rcount):
+    view_start = np.zeros(nv + 1, np.int64)
+    cview = np.zeros(nv + 1, np.int64)
+    rview = np.zeros(nv + 1, np.int64)
+    for view in range(nv):
+        view_start[view + 1] = view_start[view] + count[view]
+        cview[view + 1] = cview[view] + ccount[view]
+        rview[view + 1] = rview[view] + rcount[view]
+    m = view_start[nv]
+    return (view_start, cview, rview, np.empty(m, np.int64), np.empty((m, 4), np.int64), np.empty((m, _NDATA)),
+            np.empty(m, np.int64), np.empty(cview[nv]), np.empty(cview[nv]), np.empty(m, np.int64), np.empty(rview[nv]),
+            np.empty(rview[nv]), np.empty((rview[nv], 2), np.int64))
 
 
 @njit(**_JIT)
@@ -189,18 +269,17 @@ def _k_items(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     vis = np.zeros(nv * n, np.bool_)
     box = np.empty((nv * n, 4), np.int64)
     count = np.zeros(nv, np.int64)
+    ccount = np.zeros(nv, np.int64)
+    rcount = np.zeros(nv, np.int64)
     for view in prange(nv):
-        count[view] = _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin, eps, vis, box)
-    view_start = np.zeros(nv + 1, np.int64)
-    for view in range(nv):
-        view_start[view + 1] = view_start[view] + count[view]
-    m = view_start[nv]
-    flat = np.empty(m, np.int64)
-    ibox = np.empty((m, 4), np.int64)
-    data = np.empty((m, _NDATA))
+        count[view], ccount[view], rcount[view] = _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin,
+                                                               eps, vis, box)
+    out = _alloc_items(nv, count, ccount, rcount)
+    view_start, cview, rview, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx = out
     for view in prange(nv):
-        _items_fill(view, n, count[view], view_start[view], u, v, vu, vv, z, opac, feat, amin, vis, box, flat, ibox, data)
-    return view_start, flat, ibox, data
+        _items_fill(view, n, count[view], view_start[view], cview[view], rview[view], u, v, vu, vv, z, opac, feat, amin,
+                    vis, box, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx)
+    return view_start, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx
 
 
 @njit(**_SER)
@@ -209,74 +288,53 @@ def _k_items_serial(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     kbox = _kbox(opac, amin)
     vis = np.zeros(nv * n, np.bool_)
     box = np.empty((nv * n, 4), np.int64)
-    view_start = np.zeros(nv + 1, np.int64)
+    count = np.zeros(nv, np.int64)
+    ccount = np.zeros(nv, np.int64)
+    rcount = np.zeros(nv, np.int64)
     for view in range(nv):
-        view_start[view + 1] = view_start[view] + _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin,
+        count[view], ccount[view], rcount[view] = _items_count(view, n, H, W, u, v, vu, vv, z, opac, kbox, near, amin,
                                                                eps, vis, box)
-    m = view_start[nv]
-    flat = np.empty(m, np.int64)
-    ibox = np.empty((m, 4), np.int64)
-    data = np.empty((m, _NDATA))
+    out = _alloc_items(nv, count, ccount, rcount)
+    view_start, cview, rview, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx = out
     for view in range(nv):
-        _items_fill(view, n, view_start[view + 1] - view_start[view], view_start[view], u, v, vu, vv, z, opac, feat, amin,
-                    vis, box, flat, ibox, data)
-    return view_start, flat, ibox, data
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _columns(x0, x1, u, iu, qu, eu):
-    """Per column of an item's box: qu = du^2 / Vu and exp(-qu / 2) (alpha is separable: o e^{-qv/2} e^{-qu/2})."""
-    for x in range(x0, x1 + 1):
-        du = x + 0.5 - u
-        qu[x - x0] = du * du * iu
-        eu[x - x0] = np.exp(-0.5 * qu[x - x0])
-
-
-@njit(cache=True, fastmath=False, nogil=True)
-def _row_range(x0, x1, u, iu, kq, qv):
-    """Columns of one row that can pass q <= kq (the ellipse's chord, widened by 1e-3 px; the exact test follows)."""
-    ext = np.sqrt((kq - qv) / iu)
-    xa = max(float(x0), np.ceil(u - 0.5 - ext - 1e-3))
-    xb = min(float(x1), np.floor(u - 0.5 + ext + 1e-3))
-    return int(xa), int(xb)
+        _items_fill(view, n, count[view], view_start[view], cview[view], rview[view], u, v, vu, vv, z, opac, feat, amin,
+                    vis, box, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx)
+    return view_start, flat, ibox, data, cstart, cq, ce, rstart, rq, re, rx
 
 
 @njit(**_JIT)
-def _k_forward(nv, H, W, nb, view_start, box, data, amax, tmin, out, med):
+def _k_forward(nv, H, W, nb, view_start, box, data, cstart, cq, ce, rstart, rq, re, rx, amax, tmin, out, med):
     """out[pix] = (r, g, b, depth, target prob, alpha); med[pix] = median depth (inf if T never crosses 0.5)."""
     for ui in prange(nv * nb):
         view = ui // nb
         band = ui - view * nb
         nrows = (H - band + nb - 1) // nb
         T = np.ones(nrows * W)
-        qu = np.empty(W)
-        eu = np.empty(W)
         C = np.zeros((nrows * W, 6))
         M = np.full(nrows * W, np.inf)
         for it in range(view_start[view], view_start[view + 1]):
-            x0, x1, y0, y1 = box[it, 0], box[it, 1], box[it, 2], box[it, 3]
-            u, v, iu, iv, kq, o = data[it, _U], data[it, _V], data[it, _IU], data[it, _IV], data[it, _KQ], data[it, _O]
-            f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
-            _columns(x0, x1, u, iu, qu, eu)
+            x0, y0, y1 = box[it, 0], box[it, 2], box[it, 3]
             r = y0 + ((band - y0) % nb)
+            if r > y1:
+                continue
+            kq, o = data[it, _KQ], data[it, _O]
+            f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
+            cs = cstart[it] - x0
+            rs = rstart[it] - y0
             while r <= y1:
-                dv = r + 0.5 - v
-                qv = dv * dv * iv
+                xa, xb = rx[rs + r, 0], rx[rs + r, 1]
+                qv = rq[rs + r]
+                ov = o * re[rs + r]
                 base = (r // nb) * W
                 r += nb
-                if qv > kq:  # q >= qv for every pixel of the row
-                    continue
-                ov = o * np.exp(-0.5 * qv)
-                xa, xb = _row_range(x0, x1, u, iu, kq, qv)
                 for x in range(xa, xb + 1):
                     p = base + x
                     tp = T[p]
                     if tp == 0.0:  # terminated
                         continue
-                    q = qu[x - x0] + qv
-                    if q > kq:
+                    if cq[cs + x] + qv > kq:
                         continue
-                    a = ov * eu[x - x0]
+                    a = ov * ce[cs + x]
                     if a > amax:
                         a = amax
                     tn = tp * (1.0 - a)
@@ -303,7 +361,7 @@ def _k_forward(nv, H, W, nb, view_start, box, data, amax, tmin, out, med):
 
 
 @njit(**_JIT)
-def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc):
+def _k_backward(nv, H, W, nb, view_start, box, data, cstart, cq, ce, rstart, rq, re, rx, amax, tmin, out, grad, acc):
     """acc[band, item] += d loss / d (u, v, Vu, Vv, z, opacity, r, g, b, target prob), given the forward's
     outputs ``out`` and the loss gradient ``grad`` of the 6 outputs per pixel.
 
@@ -315,8 +373,6 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
         band = ui - view * nb
         nrows = (H - band + nb - 1) // nb
         T = np.ones(nrows * W)
-        qu = np.empty(W)
-        eu = np.empty(W)
         G = np.empty((nrows * W, 6))
         rest = np.empty(nrows * W)  # G . out - sum over the composited pairs so far of S_j w_j
         for lr in range(nrows):
@@ -329,9 +385,14 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
                     gc += G[p, c] * out[pix0 + col, c]
                 rest[p] = gc
         for it in range(view_start[view], view_start[view + 1]):
-            x0, x1, y0, y1 = box[it, 0], box[it, 1], box[it, 2], box[it, 3]
+            x0, y0, y1 = box[it, 0], box[it, 2], box[it, 3]
+            r = y0 + ((band - y0) % nb)
+            if r > y1:
+                continue
             u, v, iu, iv, kq, o = data[it, _U], data[it, _V], data[it, _IU], data[it, _IV], data[it, _KQ], data[it, _O]
             f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
+            cs = cstart[it] - x0
+            rs = rstart[it] - y0
             a_u = 0.0
             a_v = 0.0
             a_vu = 0.0
@@ -342,28 +403,22 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
             a_1 = 0.0
             a_2 = 0.0
             a_4 = 0.0
-            _columns(x0, x1, u, iu, qu, eu)
-            r = y0 + ((band - y0) % nb)
             while r <= y1:
+                xa, xb = rx[rs + r, 0], rx[rs + r, 1]
+                qv = rq[rs + r]
+                ev = re[rs + r]
+                ov = o * ev
                 dv = r + 0.5 - v
-                qv = dv * dv * iv
                 base = (r // nb) * W
                 r += nb
-                if qv > kq:
-                    continue
-                ev = np.exp(-0.5 * qv)
-                xa, xb = _row_range(x0, x1, u, iu, kq, qv)
                 for x in range(xa, xb + 1):
                     p = base + x
                     tp = T[p]
                     if tp == 0.0:
                         continue
-                    q = qu[x - x0] + qv
-                    if q > kq:
+                    if cq[cs + x] + qv > kq:
                         continue
-                    du = x + 0.5 - u
-                    ex = ev * eu[x - x0]
-                    a = o * ex
+                    a = ov * ce[cs + x]  # the forward's alpha, bit for bit
                     capped = a > amax
                     if capped:
                         a = amax
@@ -383,8 +438,9 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
                     a_4 += g4 * w
                     if not capped:
                         dlda = sk * tp - rest[p] / (1.0 - a)
-                        a_o += dlda * ex
+                        a_o += dlda * ev * ce[cs + x]  # d alpha / d o = exp(-q / 2)
                         t = dlda * a
+                        du = x + 0.5 - u
                         a_u += t * du * iu
                         a_v += t * dv * iv
                         a_vu += 0.5 * t * du * du * iu * iu
@@ -404,12 +460,13 @@ def _k_backward(nv, H, W, nb, view_start, box, data, amax, tmin, out, grad, acc)
 @njit(cache=True, fastmath=False, nogil=True)
 def _quad(x, y, z, m00, m01, m02, m11, m12, m22):
     """r^T M r for the symmetric M (a world-frame diagonal entry of R M R^T; clipped at 0 against rounding)."""
-    v = x * x * m00 + y * y * m11 + z * z * m22 + 2.0 * (x * y * m01 + x * z * m02 + y * z * m12)
-    return v if v > 0.0 else 0.0
+    val = x * x * m00 + y * y * m11 + z * z * m22 + 2.0 * (x * y * m01 + x * z * m02 + y * z * m12)
+    return val if val > 0.0 else 0.0
 
 
 @njit(**_JIT)
-def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, cy, lam, dil, c0, acc):
+def _k_fisher(nv, H, W, nb, view_start, box, data, cstart, cq, ce, rstart, rq, re, rx, amax, tmin,
+              rot, fx, fy, cx, cy, lam, dil, c0, acc):
     """acc[band, item] += per-pair squared Jacobians: means (3, world), log scale, opacity logit, sh0 (one value for
     each of the 3 channels), semantic logit, and the rendered weight sum_p w (the item's visibility mass, pixels).
 
@@ -421,34 +478,31 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
         band = ui - view * nb
         nrows = (H - band + nb - 1) // nb
         T = np.ones(nrows * W)
-        qu = np.empty(W)
-        eu = np.empty(W)
         C = np.zeros((nrows * W, 5))
         i0, i1 = view_start[view], view_start[view + 1]
         for it in range(i0, i1):  # pass 1: totals
-            x0, x1, y0, y1 = box[it, 0], box[it, 1], box[it, 2], box[it, 3]
-            u, v, iu, iv, kq, o = data[it, _U], data[it, _V], data[it, _IU], data[it, _IV], data[it, _KQ], data[it, _O]
-            f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
-            _columns(x0, x1, u, iu, qu, eu)
+            x0, y0, y1 = box[it, 0], box[it, 2], box[it, 3]
             r = y0 + ((band - y0) % nb)
+            if r > y1:
+                continue
+            kq, o = data[it, _KQ], data[it, _O]
+            f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
+            cs = cstart[it] - x0
+            rs = rstart[it] - y0
             while r <= y1:
-                dv = r + 0.5 - v
-                qv = dv * dv * iv
+                xa, xb = rx[rs + r, 0], rx[rs + r, 1]
+                qv = rq[rs + r]
+                ov = o * re[rs + r]
                 base = (r // nb) * W
                 r += nb
-                if qv > kq:
-                    continue
-                ov = o * np.exp(-0.5 * qv)
-                xa, xb = _row_range(x0, x1, u, iu, kq, qv)
                 for x in range(xa, xb + 1):
                     p = base + x
                     tp = T[p]
                     if tp == 0.0:
                         continue
-                    q = qu[x - x0] + qv
-                    if q > kq:
+                    if cq[cs + x] + qv > kq:
                         continue
-                    a = ov * eu[x - x0]
+                    a = ov * ce[cs + x]
                     if a > amax:
                         a = amax
                     tn = tp * (1.0 - a)
@@ -469,7 +523,10 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
         fxv, fyv, cxv, cyv = fx[view], fy[view], cx[view], cy[view]
         l0, l1, l2, l3, l4 = lam[0], lam[1], lam[2], lam[3], lam[4]
         for it in range(i0, i1):  # pass 2: Jacobians
-            x0, x1, y0, y1 = box[it, 0], box[it, 1], box[it, 2], box[it, 3]
+            x0, y0, y1 = box[it, 0], box[it, 2], box[it, 3]
+            r = y0 + ((band - y0) % nb)
+            if r > y1:
+                continue
             u, v, iu, iv, kq, o = data[it, _U], data[it, _V], data[it, _IU], data[it, _IV], data[it, _KQ], data[it, _O]
             f0, f1, f2, f3, f4 = data[it, _C0], data[it, _C1], data[it, _C2], data[it, _Z], data[it, _SP]
             vud = data[it, _VU] - dil
@@ -479,6 +536,8 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
             fyz = fyv * zi
             uc = u - cxv
             vc = v - cyv
+            cs = cstart[it] - x0
+            rs = rstart[it] - y0
             # camera-frame sums: M = sum s_all a a^T (a = d alpha / d p_cam), D = sum d3 w a, sw2 = sum w^2;
             # the world-frame diagonal is diag(R (M + l3 (e_z D^T + D e_z^T + sw2 e_z e_z^T)) R^T) (see the docs)
             M00 = 0.0
@@ -494,28 +553,23 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, amax, tmin, rot, fx, fy, cx, 
             e_l = 0.0
             e_o = 0.0
             e_w = 0.0
-            _columns(x0, x1, u, iu, qu, eu)
-            r = y0 + ((band - y0) % nb)
             while r <= y1:
+                xa, xb = rx[rs + r, 0], rx[rs + r, 1]
+                qv = rq[rs + r]
+                ov = o * re[rs + r]
                 dv = r + 0.5 - v
-                qv = dv * dv * iv
-                base = (r // nb) * W
-                r += nb
-                if qv > kq:
-                    continue
-                ov = o * np.exp(-0.5 * qv)
                 gvr = dv * iv
                 hv = dv * dv * iv * iv * vvd
-                xa, xb = _row_range(x0, x1, u, iu, kq, qv)
+                base = (r // nb) * W
+                r += nb
                 for x in range(xa, xb + 1):
                     p = base + x
                     tp = T[p]
                     if tp == 0.0:
                         continue
-                    q = qu[x - x0] + qv
-                    if q > kq:
+                    if cq[cs + x] + qv > kq:
                         continue
-                    ar = ov * eu[x - x0]
+                    ar = ov * ce[cs + x]
                     a = ar if ar <= amax else amax
                     tn = tp * (1.0 - a)
                     if tn < tmin:
@@ -592,7 +646,8 @@ class Raster:
         d = lambda t: np.ascontiguousarray(t.detach().reshape(-1).numpy(), dtype=np.float64)  # noqa: E731
         items = _k_items if vn >= 8 else _k_items_serial
         with _threads(self.threads):
-            self.view_start, self.flat, self.box, self.data = items(
+            (self.view_start, self.flat, self.box, self.data, self.cstart, self.cq, self.ce, self.rstart, self.rq,
+             self.re, self.rx) = items(
                 vn, n, self.h, self.w, d(proj.u), d(proj.v), d(proj.var_u), d(proj.var_v), d(proj.z), d(opacity),
                 feat, float(cfg.near), float(cfg.alpha_min), 1e-3,
             )
@@ -600,7 +655,8 @@ class Raster:
         self.amax, self.tmin = float(cfg.alpha_max), float(cfg.transmittance_min)
 
     def common(self) -> tuple:
-        return (self.nv, self.h, self.w, self.nb, self.view_start, self.box, self.data, self.amax, self.tmin)
+        return (self.nv, self.h, self.w, self.nb, self.view_start, self.box, self.data, self.cstart, self.cq, self.ce,
+                self.rstart, self.rq, self.re, self.rx, self.amax, self.tmin)
 
 
 class _threads:
