@@ -2,6 +2,10 @@
 the geometric (antipodal) grasp policy; prints each outcome and saves the views taken as one PNG sheet.
 
 Run: ``python -m benchmarks.demo [--episodes 3] [--seed 0] [--out out/demo] [--env ActiveGrasp-Procedural-v0]``
+
+The sheet has one block per episode: each view the env took (the 2 fixed initial views, then the chosen
+ones) as colour above depth, the target object outlined in magenta, depth colour-mapped over 0.2-1.0 m.
+The README's picture (``docs/demo_views.png``) is ``--episodes 2 --sheet-scale 0.5 --sheet docs/demo_views.png``.
 """
 from __future__ import annotations
 
@@ -14,7 +18,7 @@ import numpy as np
 
 import activegrasp_env  # noqa: F401  (registers the envs)
 from activegrasp_env.observation import views_from_observation
-from benchmarks.sheets import save_episode_sheet
+from benchmarks.sheets import SheetStyle, save_episode_sheet
 from policies.grasping.antipodal import AntipodalGraspPolicy
 
 
@@ -25,34 +29,42 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="out/demo")
     ap.add_argument("--env", default="ActiveGrasp-Procedural-v0")
+    ap.add_argument("--sheet", default=None, help="path of the PNG sheet (default: <out>/views.png)")
+    ap.add_argument("--sheet-scale", type=float, default=1.0, help="scale of each view in the sheet (0.5: 128 px tiles)")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     env = gym.make(a.env)
     grasp_policy = AntipodalGraspPolicy()
     rng = np.random.default_rng(a.seed)
-    all_views, titles, outcomes = [], [], []
+    all_views, titles, labels, outcomes = [], [], [], []
     try:
         for ep in range(a.episodes):
             t0 = time.perf_counter()
             obs, info = env.reset(seed=a.seed + ep)
-            print(f"episode {ep}: target {info['target_name']!r}, {info['num_reachable_candidates']} reachable candidate views")
+            target = info["target_name"]
+            print(f"episode {ep}: target {target!r}, {info['num_reachable_candidates']} reachable candidate views")
+            cols = [f"initial {i + 1}" for i in range(int(obs["views_taken"]))]
             while obs["views_left"] > 0 and obs["candidate_mask"].any():
                 idx = int(rng.choice(np.flatnonzero(obs["candidate_mask"])))  # the random view selector
                 obs, _, _, _, step_info = env.step((0, idx))
                 print(f"  view {idx}: {'taken' if step_info.get('view_taken') else step_info.get('view_rejected')}")
+                if step_info.get("view_taken"):
+                    cols.append(f"candidate {idx}")
             views = views_from_observation(obs)
             grasps = grasp_policy(views, max_grasps=env.unwrapped.max_grasps, seed=a.seed + ep)
             obs, reward, _, _, info = env.step((1, grasps))
             outcomes.append(info["outcome"])
-            why = f" ({info['invalid_reason']})" if info["invalid_reason"] else ""
+            why = f" ({info['outcome_reason']})" if info["outcome_reason"] else ""
             print(f"  grasp: {info['outcome']}{why}, row {info['executed_index']}, reward {reward:.0f}, "
                   f"camera path {info['camera_path_length']:.2f} m, {time.perf_counter() - t0:.1f} s wall")
             all_views.append(views)
-            titles.append(f"episode {ep}: 2 initial + {len(views) - 2} chosen views -> {info['outcome']}")
+            labels.append(cols)
+            titles.append(f"episode {ep}: target '{target}' (outlined), {len(views)} views -> grasp {info['outcome']}")
     finally:
         env.close()
-    sheet = save_episode_sheet(all_views, out / "views.png", titles=titles)
+    sheet_path = Path(a.sheet) if a.sheet else out / "views.png"
+    sheet = save_episode_sheet(all_views, sheet_path, titles=titles, column_labels=labels, style=SheetStyle(scale=a.sheet_scale))
     n_succ = outcomes.count("success")
     print(f"success rate {n_succ}/{len(outcomes)}; outcomes {outcomes}; views saved to {sheet}")
 
