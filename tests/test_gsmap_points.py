@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from policies.gsmap.gaussians import GaussianMap
+from policies.gsmap.config import PointsConfig
 from policies.gsmap.points import farthest_point_sampling, grasp_points
 
 
@@ -41,8 +42,11 @@ def test_dbscan_keeps_largest_cluster_and_fps_512():
     g = _map_from(pts, target)
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the spec's settings work on a dense map: no fallback
-        gp = grasp_points(g)
-    assert gp.messages == []
+        spec = grasp_points(g, PointsConfig(dbscan_eps=0.01, dbscan_min_samples=50))
+        gp = grasp_points(g)  # and so does the density-aware default
+    assert spec.messages == [] and gp.messages == []
+    assert spec.coverage < gp.coverage  # the fixed 1 cm / 50 loses the blob's sparser rim
+    assert gp.coverage == pytest.approx(len(big) / (len(big) + len(small) + len(noise)))  # exactly the big blob
     assert gp.foreground.shape == (512, 3) and gp.background.shape == (512, 3)
     assert len(set(gp.foreground_index.tolist())) == 512
     assert (gp.foreground_index < len(big)).all()  # only the big blob survives
@@ -76,11 +80,20 @@ def test_sparse_map_falls_back_with_message():
     bg = rng.uniform(-0.1, 0.1, (100, 3))
     g = _map_from(np.concatenate([fg, bg]), np.r_[np.ones(120, bool), np.zeros(100, bool)])
     with pytest.warns(UserWarning, match="DBSCAN"):
-        gp = grasp_points(g)
+        gp = grasp_points(g, PointsConfig(dbscan_eps=0.01, dbscan_min_samples=50))  # the fixed settings of the spec
     assert any("min_samples" in m for m in gp.messages)
     assert any("repeated cyclically" in m for m in gp.messages)
     assert gp.foreground.shape == (512, 3)
     assert (gp.foreground_index < 120).all()
+    # the density-aware default adapts eps to the sparse blob: no fallback, the whole blob is kept
+    with pytest.warns(UserWarning, match="repeated cyclically"):
+        gd = grasp_points(g)
+    assert not any("DBSCAN" in m for m in gd.messages)
+    assert gd.coverage == 1.0 and gd.unique_foreground == 120 and 0.005 < gd.eps <= 0.03
+    # fewer than 512 unique points: the FPS order is repeated, each Gaussian 4 or 5 times (512 = 4 * 120 + 32)
+    counts = torch.bincount(gd.foreground_index, minlength=120)[:120]
+    assert set(counts.tolist()) == {4, 5}
+    torch.testing.assert_close(gd.foreground[:120], gd.foreground[120:240])
     # no foreground at all: a clear error
     g2 = _map_from(bg, np.zeros(100, bool))
     with pytest.raises(ValueError, match="no foreground"):

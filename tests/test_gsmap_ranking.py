@@ -48,3 +48,21 @@ def test_default_resolution_ranks_like_128px(scene_map):
     hd = training_precision(g, m.taken_views, FisherConfig())
     frac = 1.0 - float(hd["constrained"].mean())
     assert 0.0 < frac < 0.2, frac
+
+
+def test_grasp_points_keep_the_whole_target(scene_map):
+    import warnings
+
+    import torch
+
+    from policies.gsmap.points import grasp_points
+
+    m, _, _ = scene_map
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        gp = grasp_points(m.map)
+    fg = (torch.sigmoid(m.map.semantic_logits) > 0.5) & (torch.sigmoid(m.map.opacity_logits) > 0.3)
+    assert gp.coverage >= 0.9, gp.coverage
+    assert not any("DBSCAN" in msg for msg in gp.messages), gp.messages  # no fallback on a real map
+    assert gp.unique_foreground == min(512, int(fg.sum() * gp.coverage + 0.5))
+    assert gp.foreground.shape == (512, 3)

@@ -163,10 +163,21 @@ class PointsConfig:
     """Foreground Gaussians have target probability above this."""
     min_opacity: float = 0.3
     """Only Gaussians with opacity above this are used."""
-    dbscan_eps: float = 0.01
-    """DBSCAN neighbourhood radius (metres)."""
-    dbscan_min_samples: int = 50
-    """DBSCAN core-point neighbour count."""
+    dbscan_eps: float | None = None
+    """DBSCAN neighbourhood radius (metres). None (default): density-aware, ``dbscan_eps_factor`` x the median
+    distance of the foreground Gaussians to their ``dbscan_min_samples``-th nearest neighbour, clipped to
+    [``dbscan_eps_min``, ``dbscan_eps_max``]. (A fixed 1 cm with min_samples 50, the paper's setting for its
+    much denser GPU maps, found no cluster on any real map here and fell back to keeping 58-73 % of the
+    target.)"""
+    dbscan_min_samples: int = 10
+    """DBSCAN core-point neighbour count (also the k of the density estimate)."""
+    dbscan_eps_factor: float = 2.0
+    """Density-aware eps = this x the median k-th-neighbour distance (on real maps: eps ~ 16-22 mm, keeping
+    98-100 % of the foreground Gaussians in the selected cluster on 10 maps of 5 fixed YCB scenes)."""
+    dbscan_eps_min: float = 0.002
+    """Lower clip of the density-aware eps (metres)."""
+    dbscan_eps_max: float = 0.03
+    """Upper clip of the density-aware eps (metres): a sparse map never merges objects several cm apart."""
     min_cluster_fraction: float = 0.5
     """Fallback: if the largest cluster holds less than this fraction of the foreground Gaussians (or there is
     no cluster), min_samples is halved (down to 3) and DBSCAN rerun; every relaxation is reported."""

@@ -31,6 +31,15 @@ class GraspPoints:
     """(3,) centre (mean) of the kept foreground cluster (detached)."""
     messages: list[str] = field(default_factory=list)
     """Human-readable notes about every fallback taken (also issued as warnings)."""
+    coverage: float = 1.0
+    """Fraction of the foreground Gaussians (target probability and opacity above the thresholds) that lie in
+    the selected cluster."""
+    eps: float = 0.0
+    """The DBSCAN eps used (metres; the density-aware value unless ``PointsConfig.dbscan_eps`` is set)."""
+    unique_foreground: int = 0
+    """Distinct Gaussians among the foreground points (< ``num_points`` means the FPS order was repeated)."""
+    unique_background: int = 0
+    """Distinct Gaussians among the background points."""
 
 
 def farthest_point_sampling(points: torch.Tensor, k: int) -> torch.Tensor:
@@ -54,6 +63,8 @@ def farthest_point_sampling(points: torch.Tensor, k: int) -> torch.Tensor:
 
 
 def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes: list[str]) -> torch.Tensor:
+    """``k`` indices by FPS; with fewer than ``k`` distinct Gaussians, all of them in FPS order, repeated cyclically
+    (so every Gaussian appears floor(k/n) or ceil(k/n) times and the extra copies are spread over the set)."""
     order = idx[farthest_point_sampling(means[idx], k)]
     if len(order) < k:
         notes.append(f"only {len(order)} {what} Gaussians (< {k}); the FPS order is repeated cyclically to fill {k} points")
@@ -78,10 +89,12 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
                 f"{cfg.min_opacity}) in a map of {len(gmap)}: is the target visible in any view?"
             )
         pts = mu[fg].double().numpy()
+        n_fg = len(fg)
+        eps = cfg.dbscan_eps if cfg.dbscan_eps is not None else density_eps(pts, cfg)
         keep, best = None, None
         min_samples = cfg.dbscan_min_samples
         while keep is None and min_samples >= 3:
-            labels = DBSCAN(eps=cfg.dbscan_eps, min_samples=min_samples).fit(pts).labels_
+            labels = DBSCAN(eps=eps, min_samples=min_samples).fit(pts).labels_
             if (labels >= 0).any():
                 counts = np.bincount(labels[labels >= 0])
                 cand = np.nonzero(labels == int(np.argmax(counts)))[0]  # ties: lowest label
@@ -95,9 +108,9 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
                 what = f"it found no cluster among {len(fg)} foreground Gaussians"
             nxt = min_samples // 2
             notes.append(
-                f"DBSCAN(eps={cfg.dbscan_eps}, min_samples={min_samples}): {what} (map too sparse for these "
+                f"DBSCAN(eps={eps:.4f}, min_samples={min_samples}): {what} (map too sparse for these "
                 f"settings); retrying with min_samples={nxt}" if nxt >= 3 else
-                f"DBSCAN(eps={cfg.dbscan_eps}, min_samples={min_samples}): {what}; giving up relaxing"
+                f"DBSCAN(eps={eps:.4f}, min_samples={min_samples}): {what}; giving up relaxing"
             )
             min_samples = nxt
         if keep is None and best is not None:
@@ -133,4 +146,22 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
         background_index=bg_idx,
         centre=centre,
         messages=notes,
+        coverage=len(fg) / n_fg,
+        eps=float(eps),
+        unique_foreground=int(torch.unique(fg_idx).numel()),
+        unique_background=int(torch.unique(bg_idx).numel()),
     )
+
+
+def density_eps(points: np.ndarray, cfg: PointsConfig = PointsConfig()) -> float:
+    """Density-aware DBSCAN eps: ``dbscan_eps_factor`` x the median distance of the points to their
+    ``dbscan_min_samples``-th nearest neighbour, clipped to [``dbscan_eps_min``, ``dbscan_eps_max``]."""
+    from sklearn.neighbors import NearestNeighbors
+
+    n = len(points)
+    k = min(cfg.dbscan_min_samples, n - 1)
+    if k < 1:
+        return cfg.dbscan_eps_max
+    # DBSCAN counts the point itself among its min_samples neighbours: the k-th other point is column k
+    d = NearestNeighbors(n_neighbors=k + 1).fit(points).kneighbors(points)[0][:, k]
+    return float(np.clip(cfg.dbscan_eps_factor * np.median(d), cfg.dbscan_eps_min, cfg.dbscan_eps_max))
