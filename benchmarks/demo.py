@@ -14,12 +14,12 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-import numpy as np
 
 import activegrasp_env  # noqa: F401  (registers the envs)
 from activegrasp_env.observation import views_from_observation
 from benchmarks.sheets import SheetStyle, save_episode_sheet
 from policies.grasping.antipodal import AntipodalGraspPolicy
+from policies.views import RandomViewSelector
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -36,7 +36,7 @@ def main(argv: list[str] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
     env = gym.make(a.env)
     grasp_policy = AntipodalGraspPolicy()
-    rng = np.random.default_rng(a.seed)
+    selector = RandomViewSelector(seed=a.seed)
     all_views, titles, labels, outcomes = [], [], [], []
     try:
         for ep in range(a.episodes):
@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"episode {ep}: target {target!r}, {info['num_reachable_candidates']} reachable candidate views")
             cols = [f"initial {i + 1}" for i in range(int(obs["views_taken"]))]
             while obs["views_left"] > 0 and obs["candidate_mask"].any():
-                idx = int(rng.choice(np.flatnonzero(obs["candidate_mask"])))  # the random view selector
+                idx = selector.select(obs)
                 obs, _, _, _, step_info = env.step((0, idx))
                 print(f"  view {idx}: {'taken' if step_info.get('view_taken') else step_info.get('view_rejected')}")
                 if step_info.get("view_taken"):

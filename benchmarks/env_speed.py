@@ -25,11 +25,12 @@ import numpy as np
 import activegrasp_env  # noqa: F401
 from activegrasp_env.observation import views_from_observation
 from policies.grasping.antipodal import AntipodalGraspPolicy
+from policies.views import RandomViewSelector
 
 PHASES = ("scene", "initial_views", "candidates")
 
 
-def _episode(env, policy, rng, seed: int, opts, resets_only: bool, t: dict, phases: dict) -> str:
+def _episode(env, policy, selector, seed: int, opts, resets_only: bool, t: dict, phases: dict) -> str:
     """Run one episode, appending its phase times; return the outcome."""
     t_ep = time.perf_counter()
     obs, _ = env.reset(seed=seed, options=opts)
@@ -40,7 +41,7 @@ def _episode(env, policy, rng, seed: int, opts, resets_only: bool, t: dict, phas
         return "-"
     while obs["views_left"] > 0 and obs["candidate_mask"].any():
         s = time.perf_counter()
-        obs, *_ = env.step((0, int(rng.choice(np.flatnonzero(obs["candidate_mask"])))))
+        obs, *_ = env.step((0, selector.select(obs)))
         t["view step"].append(time.perf_counter() - s)
     s = time.perf_counter()
     grasps = policy(views_from_observation(obs), max_grasps=env.unwrapped.max_grasps, seed=seed)
@@ -59,6 +60,7 @@ def vector_throughput(env_id: str, num_envs: int, batched_steps: int, seed: int)
     envs = gym.vector.AsyncVectorEnv(make, context="spawn")
     policy = AntipodalGraspPolicy()
     rng = np.random.default_rng(seed)
+    selectors = [RandomViewSelector(seed=seed + i) for i in range(num_envs)]
     obs, _ = envs.reset(seed=[seed + i for i in range(num_envs)])
     t_start = time.perf_counter()
     resetting = np.zeros(num_envs, bool)  # NEXT_STEP autoreset: the step after an episode's end resets it
@@ -68,7 +70,7 @@ def vector_throughput(env_id: str, num_envs: int, batched_steps: int, seed: int)
         for i in range(num_envs):
             o = {k: v[i] for k, v in obs.items()}
             if o["views_left"] > 0 and o["candidate_mask"].any():
-                actions.append((0, np.int64(rng.choice(np.flatnonzero(o["candidate_mask"])))))
+                actions.append((0, np.int64(selectors[i].select(o))))
             else:
                 actions.append((1, policy(views_from_observation(o), max_grasps=16, seed=int(rng.integers(2**31)))))
         obs, _, term, trunc, infos = envs.step(tuple(actions))
@@ -116,7 +118,7 @@ def main(argv: list[str] | None = None) -> None:
         for s, env in envs.items():
             opts = {"scene": str(scene_files[ep % len(scene_files)])} if scene_files else None
             t, phases, outcomes = stats[s]
-            outcomes.append(_episode(env, policy, np.random.default_rng(a.seed + ep), a.seed + ep, opts, a.resets_only, t, phases))
+            outcomes.append(_episode(env, policy, RandomViewSelector(seed=a.seed + ep), a.seed + ep, opts, a.resets_only, t, phases))
     for env in envs.values():
         env.close()
     what = "resets only" if a.resets_only else "random views, antipodal grasps"

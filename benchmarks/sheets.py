@@ -180,12 +180,3 @@ def save_episode_sheet(
     path.parent.mkdir(parents=True, exist_ok=True)
     sheet.save(path, optimize=True)
     return path
-
-
-def save_view_sheet(views: Sequence[RGBDView], path: str | Path, titles: Sequence[str] | None = None,
-                    style: SheetStyle | None = None) -> Path:
-    """Write one row per view (colour | depth, the target outlined on both), with the depth legend."""
-    if not views:
-        raise ValueError("no views to draw")
-    return save_episode_sheet([[v] for v in views], path, titles=titles,
-                              column_labels=[[f"view {i}"] for i in range(len(views))], style=style)
