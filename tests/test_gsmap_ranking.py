@@ -20,7 +20,7 @@ def scene_map(ycb_world):  # ycb_world (tests/conftest.py): skips locally withou
 
     from policies.gsmap.train import GaussianMapper
 
-    ycb_world.load_scene(Scene.load(SCENES / "0001.json"))
+    ycb_world.load_scene(Scene.load(SCENES / "0002.json"))
     proto = ProtocolConfig()
     cands = candidate_view_poses(np.asarray(ycb_world.target_position()), proto, np.random.default_rng(0))
     views = [ycb_world.render(p) for p in initial_view_poses(proto)] + [ycb_world.render(cands[i]) for i in (5, 40)]
@@ -40,7 +40,7 @@ def test_default_resolution_ranks_like_128px(scene_map):
     width = FisherConfig().candidate_width
     assert width < 128
     r = ranking_fidelity(g, m.taken_views, cands, k, width)
-    print(f"\nscene 0001, {width} px vs 128 px: {r}")
+    print(f"\nscene 0002, {width} px vs 128 px: {r}")
     for name, a in r.items():
         assert a.faithful(0.95), (name, a)
         assert a.top5 >= 3, (name, a)

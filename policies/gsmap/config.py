@@ -57,8 +57,11 @@ class TrainConfig:
     """On views after the first, pixels whose rendered accumulated alpha is below this get new Gaussians."""
     new_view_depth_margin: float = 0.02
     """... as do pixels whose observed depth is in front of the rendered depth by more than this (metres)."""
-    steps_per_view: int = 40
-    """Optimisation steps after each added view (the paper used 1000 on a GPU; see the docs for the CPU choice)."""
+    steps_per_view: int = 60
+    """Optimisation steps after each added view (the paper used 1000 on a GPU). 60 with the compiled kernel
+    (~19 ms a step at 5k Gaussians on one core): about 1.1-1.4 s per view on the shared 2-core machine, within
+    the 2 s goal with margin for load. 80 steps also fit on a quiet machine (1.75-1.9 s) but bought only PSNR
+    (+0.3-0.6 dB) and made the held-out target depth no better (docs/gaussian_map.md)."""
     new_view_probability: float = 0.5
     """Probability that a step trains on the newest view (otherwise a uniformly drawn earlier/any view)."""
     lr_means: float = 5e-4
