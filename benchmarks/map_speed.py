@@ -109,7 +109,7 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
 
     cfg = MapConfig(train=TrainConfig(max_gaussians=max(sizes)))
     big = GaussianMapper(cfg)
-    for v in sv.initial + sv.extra:
+    for v in sv.initial + sv.extra + sv.ring:
         big.add_view(v)
     taken = big.taken_views[:4]
     k = sv.initial[0].intrinsics
@@ -119,7 +119,7 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
           f"{fc.precision_width} px (all parameters); train step = forward + loss + backward at {tc.train_width} px "
           f"({_load()}; kernel: median of {repeats}, reference: median of {ref_repeats})")
     print(f"   {'N':>6} | {'Fisher ref':>10} {'kernel':>8} {'ratio':>6} | {'step ref':>9} {'kernel':>8} {'ratio':>6} | "
-          f"peak memory of one Fisher call: ref / kernel")
+          f"peak memory growth during the Fisher calls: ref / kernel")
     for n in sizes:
         g = _subsample(big.map.detach(), n)
         row = {}
@@ -136,10 +136,12 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
                 m._loss(m.views[-1]).backward()
 
             with deterministic_torch(tc.num_threads, tc.deterministic):  # as in GaussianMapper.add_view
-                with PeakRSS() as mem:
-                    fisher()  # first call outside the timing (allocator, caches)
-                t_step = _median_time(step, max(reps, 3))
-            row[be] = (_median_time(fisher, reps), t_step, mem.peak - mem.start)
+                t_step = _median_time(step, 3)
+            if be == "numba":
+                fisher()  # one call outside the timing (allocator, caches)
+            with PeakRSS() as mem:
+                t_fisher = _median_time(fisher, reps)
+            row[be] = (t_fisher, t_step, mem.peak - mem.start)
         (fk, sk, mk), (fr, sr, mr) = row["numba"], row["torch"]
         print(f"   {len(g):>6} | {fr:>9.2f}s {fk:>7.2f}s {fr / fk:>5.1f}x | {sr:>8.3f}s {sk:>7.3f}s {sr / sk:>5.1f}x | "
               f"+{mr:.0f} / +{mk:.0f} MiB")
