@@ -117,7 +117,8 @@ class FisherConfig:
     The defaults are the ActiveGrasp preset (``FisherConfig.activegrasp()``); ``FisherConfig.fisherrf()`` is the
     FisherRF paper's choice. The resolutions were chosen by ranking fidelity (docs/gaussian_map.md): with
     96 px candidates and H_D at 128 px, the information-gain ranking of 128 candidates agrees with the
-    all-128 px reference (Spearman >= 0.97 on 5 real fixed YCB scenes; the same best view on 3-5 of them).
+    all-128 px reference on 5 real fixed YCB scenes (Spearman >= 0.987; the same best view on 4 of 5 for the
+    FisherRF score, the 5th a tie, and on 5 of 5 for the grasp-weighted score); 64 px was not faithful.
     """
 
     candidate_width: int = 96
