@@ -185,7 +185,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self._sim_start = world.sim_time
         initial_ok = []
         for pose in initial_view_poses(self.protocol):
-            rep = world.move_camera_to(pose)
+            rep = world.move_camera_to(pose, nearest_roll=True)  # roll free: the shortest motion
             initial_ok.append(bool(rep.ok))
             self._path_length += rep.hand_path_length
             self._add_view(world.capture())

@@ -44,11 +44,13 @@ def rolled(world_from_camera: np.ndarray, roll: float) -> np.ndarray:
     return world_from_camera @ Rz
 
 
-def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True) -> ViewPlan:
+def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True, nearest_roll: bool = False) -> ViewPlan:
     """Batched IK and final-configuration collision checks (arm and camera housing) for (N, 4, 4) camera poses.
 
     With ``free_roll`` the roll about each pose's optical axis is free: ``MotionConfig.view_roll_samples``
-    rolls are tried (0 first), and the plan reports the pose and roll actually reachable.
+    rolls are tried (0 first), and the plan reports the pose and roll actually reachable. With
+    ``nearest_roll`` every roll is solved and the collision-free one whose configuration is nearest the
+    arm's current one (sum of absolute joint changes) is taken: shorter motions, for a single move.
     """
     arm = world._require_arm()
     poses = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
@@ -59,7 +61,8 @@ def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True) -> ViewP
     q, used = np.zeros((n, 7)), np.zeros(n)
     reasons = ["no IK solution within joint limits" + (f" for any of {len(rolls)} camera rolls" if len(rolls) > 1 else "")] * n
     pending = np.arange(n)
-    for batch in (rolls[:1], rolls[1:]):  # the requested roll for all first; other rolls only where needed
+    batches = (rolls,) if nearest_roll else (rolls[:1], rolls[1:])
+    for batch in batches:  # the requested roll for all first; other rolls only where needed
         if len(pending) == 0 or len(batch) == 0:
             continue
         targets = np.stack([rolled(poses[i], r) for i in pending for r in batch]) @ world.camera_from_hand
@@ -69,7 +72,10 @@ def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True) -> ViewP
         still = []
         for row, i in enumerate(pending):
             hit = ""
-            for col in np.nonzero(ok[row])[0]:
+            cols = np.nonzero(ok[row])[0]
+            if nearest_roll:
+                cols = cols[np.argsort(np.abs(sols[row, cols] - arm.q()).sum(axis=1), kind="stable")]
+            for col in cols:
                 hit = arm.collisions(sols[row, col], world.obstacles, self_check=True)[0]
                 if not hit:
                     q[i], used[i], reasons[i] = sols[row, col], batch[col], ""

@@ -239,13 +239,14 @@ class World:
             return MotionReport(False, why)
         return self.arm.follow(path, self._step1, self.config.time_step, watch=self.body_ids)
 
-    def move_camera_to(self, world_from_camera: np.ndarray, free_roll: bool = True) -> MotionReport:
+    def move_camera_to(self, world_from_camera: np.ndarray, free_roll: bool = True, nearest_roll: bool = False) -> MotionReport:
         """Move the arm so the wrist camera reaches a world-from-camera pose (refused if unreachable or colliding).
 
         With ``free_roll`` the camera may reach the pose turned about its optical axis (see :meth:`plan_views`);
-        :meth:`camera_pose` then gives the pose reached.
+        with ``nearest_roll`` too, the reachable roll nearest the current configuration (the shortest motion)
+        rather than the pose as given when it is reachable. :meth:`camera_pose` then gives the pose reached.
         """
-        plan = self.plan_views(np.asarray(world_from_camera)[None], free_roll=free_roll)
+        plan = plan_views(self, np.asarray(world_from_camera)[None], free_roll=free_roll, nearest_roll=nearest_roll)
         if not plan.reachable[0]:
             return MotionReport(False, f"camera pose not reachable: {plan.reasons[0]}")
         return self.move_to_configuration(plan.q[0])

@@ -240,3 +240,22 @@ def test_200_resets_with_egl_keep_memory_flat():
         assert w.capture().renderer == "egl"
     finally:
         w.close()
+
+
+def test_nearest_roll_shortens_the_motion_to_a_view(ycb_world):
+    """The protocol's second initial view: as given it needs a 10 rad joint path; a free roll needs far less."""
+    import activegrasp_env
+    from activegrasp_env.protocol import ProtocolConfig, initial_view_poses
+
+    w = ycb_world
+    first, second = initial_view_poses(ProtocolConfig())
+    lengths = {}
+    for nearest in (False, True):
+        w.load_scene(Scene.load(activegrasp_env.__path__[0] + "/../assets/scenes/ycb/0000.json"))
+        assert w.move_camera_to(first).ok
+        rep = w.move_camera_to(second, nearest_roll=nearest)
+        assert rep.ok, rep.reason
+        assert np.allclose(w.camera_pose()[:3, 2], second[:3, 2], atol=2e-2)  # same optical axis and place
+        assert np.abs(w.camera_pose()[:3, 3] - second[:3, 3]).max() < 3e-3
+        lengths[nearest] = rep.joint_path_length
+    assert lengths[True] < 0.5 * lengths[False], lengths
