@@ -11,6 +11,7 @@ import pytorch_kinematics as pk
 import torch
 
 from .paths import panda_urdf
+from .threads import torch_threads
 
 ARM_JOINTS = 7
 HOME_Q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
@@ -115,7 +116,7 @@ class PandaKinematics:
             early_stopping_no_improvement="all",
             enforce_joint_limits=enforce_limits,
         )
-        with single_torch_thread():  # many tiny batched ops: threads only add overhead (and fight the simulator)
+        with torch_threads(1):  # many tiny batched ops: threads only add overhead (and fight the simulator)
             sol = solver.solve(pk.Transform3d(matrix=torch.as_tensor(targets), dtype=torch.float64))
         qs = sol.solutions.numpy()  # (N, R, 7)
         conv = sol.converged.numpy().copy()  # (N, R)
@@ -128,14 +129,3 @@ class PandaKinematics:
         ang = np.arccos(np.clip((np.trace(rel, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
         conv &= (pos_err < 2 * self.pos_tol) & (ang < 2 * self.rot_tol)
         return qs, conv, q_current
-
-
-@contextlib.contextmanager
-def single_torch_thread():
-    """Run the enclosed torch work on one thread, restoring the previous setting afterwards."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(threads)

@@ -105,7 +105,8 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
     """Section 1: the kernel and the reference side by side on real maps of several sizes."""
     from policies.gsmap.config import MapConfig, RenderConfig, TrainConfig
     from policies.gsmap.fisher import candidate_fisher, training_precision
-    from policies.gsmap.train import GaussianMapper, deterministic_torch
+    from activegrasp_env.threads import torch_threads
+    from policies.gsmap.train import GaussianMapper
 
     cfg = MapConfig(train=TrainConfig(max_gaussians=max(sizes)))
     big = GaussianMapper(cfg)
@@ -135,7 +136,7 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
                     p.grad = None
                 m._loss(m.views[-1]).backward()
 
-            with deterministic_torch(tc.num_threads, tc.deterministic):  # as in GaussianMapper.add_view
+            with torch_threads(tc.num_threads, tc.deterministic):  # as in GaussianMapper.add_view
                 t_step = _median_time(step, 3)
             if be == "numba":
                 fisher()  # one call outside the timing (allocator, caches)

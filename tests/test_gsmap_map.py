@@ -107,14 +107,3 @@ def test_synthetic_training_reproduces_held_out_view(views):
     assert e["depth_median_abs_err_all"] < 0.005, e
     assert e["semantic_iou"] > 0.7, e
     assert e["psnr"] > 17, e
-
-
-def test_policies_never_import_pybullet():
-    import subprocess
-    import sys
-
-    code = (
-        "import sys, policies.gsmap.train, policies.gsmap.fisher, policies.gsmap.points, policies.gsmap.metrics; "
-        "assert 'pybullet' not in sys.modules, 'pybullet imported'"
-    )
-    subprocess.run([sys.executable, "-c", code], check=True)

@@ -18,12 +18,12 @@ the extra direct term ``w_k dz_k/dmu``.
 """
 from __future__ import annotations
 
-import contextlib
 from typing import Sequence
 
 import numpy as np
 import torch
 
+from activegrasp_env.threads import torch_threads
 from activegrasp_env.types import CameraIntrinsics, RGBDView
 
 from .cameras import Cameras, scaled_intrinsics
@@ -48,7 +48,7 @@ def fisher_diagonal(
     if render_cfg.backend == "numba":
         from .kernel import fisher_numba
 
-        with _threads(cfg.num_threads):
+        with torch_threads(cfg.num_threads):
             f = fisher_numba(gmap, cams, cfg.w_rgb, cfg.w_depth, cfg.w_semantic, render_cfg)
         keys = (PARAM_NAMES if cfg.all_params else ("means",)) + (("visibility",) if visibility else ())
         return {k: f[k] for k in keys}
@@ -76,11 +76,9 @@ def fisher_reference(
             semantic_logits=torch.zeros(vn * n, dtype=dtype),
         )
     use_sem = cfg.w_semantic != 0.0
-    with torch.no_grad(), _threads(cfg.num_threads):
+    with torch.no_grad(), torch_threads(cfg.num_threads):
         g = gmap.detach()
-        colors = SH_C0 * g.sh0 + 0.5
-        sprob = torch.sigmoid(g.semantic_logits)
-        opac = torch.sigmoid(g.opacity_logits)
+        colors, sprob, opac = g.colors, g.semantic_probs, g.opacities
         rot = cams.world_from_cam[:, :3, :3].to(dtype)
         fx, fy = cams.fx.to(dtype), cams.fy.to(dtype)
         cx, cy = cams.cx.to(dtype), cams.cy.to(dtype)
@@ -143,16 +141,6 @@ def fisher_reference(
                     sp = take(sprob, pr.gid)
                     out["semantic_logits"].index_add_(0, idx, cfg.w_semantic * (w * sp * (1.0 - sp)) ** 2)
     return {k: (v.reshape(vn, n, 3) if v.ndim == 2 else v.reshape(vn, n)) for k, v in out.items()}
-
-
-@contextlib.contextmanager
-def _threads(n: int):
-    prev = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(prev)
 
 
 def candidate_cameras(

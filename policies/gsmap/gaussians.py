@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from activegrasp_env.types import RGBDView
+from activegrasp_env.types import RGBDView, unproject
 
 from .cameras import check_view
 
@@ -132,9 +132,7 @@ def gaussians_from_view(
         keep &= np.asarray(select, dtype=bool)
     v, u = np.nonzero(keep)
     d = depth[v, u]
-    pc = np.stack([(u + 0.5 - k.cx) / k.fx * d, (v + 0.5 - k.cy) / k.fy * d, d], axis=1)
-    pose = np.asarray(view.pose, dtype=np.float64)
-    pw = pc @ pose[:3, :3].T + pose[:3, 3]
+    pw = unproject(depth, k, view.pose, keep)
     st = np.where(mask[v, u], target_stride, stride)
     scale = scale_factor * st * d / (0.5 * (k.fx + k.fy))
     rgb = np.asarray(view.rgb, dtype=np.float64)[v, u] / 255.0

@@ -10,6 +10,10 @@ camera-frame z). Only the arithmetic differs: transmittance is a running float64
 ``exp(cumsum(log1p(-alpha)))``, suffix sums are accumulated back to front instead of as differences
 of prefix sums.
 
+Why one file of ~800 lines: the three kernels share the item tables, their packing and the band/thread
+plumbing, and numba compiles (and caches) them per module; split, each part would re-import the others'
+jitted helpers and the reference-equivalence argument above would be spread over several files.
+
 Design
 ------
 * Everything inside the kernels is **float64** (inputs are converted; outputs are cast back to the

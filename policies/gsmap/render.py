@@ -249,7 +249,7 @@ def iter_pairs(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig):
     """Yield (projection, flat projection dict, Pairs) per row chunk of the batch (internal building block)."""
     check_map(gmap)
     proj = project(gmap.means, gmap.log_scales, cams, cfg)
-    opacity = torch.sigmoid(gmap.opacity_logits)
+    opacity = gmap.opacities
     items = _visible_items(proj, opacity, cams, cfg)
     flat = {k: getattr(proj, k).reshape(-1) for k in ("x", "y", "z", "u", "v", "var_u", "var_v")}
     for r0, r1 in _row_chunks(items, len(cams) * cams.height, cfg.max_pairs_per_chunk):

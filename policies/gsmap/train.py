@@ -1,35 +1,21 @@
 """Incremental training of the Gaussian map: initialise from each new view, then optimise with Adam."""
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Iterator, Sequence
+from typing import Sequence
 
 import numpy as np
 import torch
 
+from activegrasp_env.threads import torch_threads
 from activegrasp_env.types import CameraIntrinsics, RGBDView
 
 from .cameras import Cameras, check_view, resample_view
 from .config import MapConfig
 from .gaussians import GaussianMap, gaussians_from_view
 from .render import RenderOutput, render
-
-
-@contextlib.contextmanager
-def deterministic_torch(num_threads: int, deterministic: bool = True) -> Iterator[None]:
-    """Temporarily fix torch's thread count and deterministic-algorithms flag (restored on exit)."""
-    prev_threads = torch.get_num_threads()
-    prev_det = torch.are_deterministic_algorithms_enabled()
-    torch.set_num_threads(num_threads)
-    torch.use_deterministic_algorithms(deterministic)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(prev_threads)
-        torch.use_deterministic_algorithms(prev_det)
 
 
 class _Adam:
@@ -149,7 +135,7 @@ class GaussianMapper:
         check_view(view)
         tc = self.config.train
         t0 = time.perf_counter()
-        with deterministic_torch(tc.num_threads, tc.deterministic):
+        with torch_threads(tc.num_threads, tc.deterministic):
             tv = self._prepare(view)
             added = self._initialise_from(tv)
             self.views.append(tv)
@@ -294,11 +280,4 @@ class GaussianMapper:
         self._grad_cnt.zero_()
 
 
-def build_map(views: Sequence[RGBDView], config: MapConfig = MapConfig()) -> GaussianMapper:
-    """A mapper that has added ``views`` in order."""
-    m = GaussianMapper(config)
-    m.add_views(views)
-    return m
-
-
-__all__ = ["GaussianMapper", "UpdateStats", "build_map", "deterministic_torch"]
+__all__ = ["GaussianMapper", "UpdateStats"]
