@@ -103,10 +103,10 @@ def _subsample(gmap, n: int):
 
 def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int) -> None:
     """Section 1: the kernel and the reference side by side on real maps of several sizes."""
-    from policies.gsmap.config import MapConfig, RenderConfig, TrainConfig
-    from policies.gsmap.fisher import candidate_fisher, training_precision
+    from policies.perception.gaussian_map.config import MapConfig, RenderConfig, TrainConfig
+    from policies.perception.gaussian_map.fisher import candidate_fisher, training_precision
     from activegrasp_env.threads import torch_threads
-    from policies.gsmap.train import GaussianMapper
+    from policies.perception.gaussian_map.train import GaussianMapper
 
     cfg = MapConfig(train=TrainConfig(max_gaussians=max(sizes)))
     big = GaussianMapper(cfg)
@@ -150,8 +150,8 @@ def speed_table(sv: SceneViews, sizes: list[int], repeats: int, ref_repeats: int
 
 def fidelity_table(views: list[SceneViews], width: int) -> None:
     """Section 2: ranking fidelity of the default candidate width against 128 px."""
-    from policies.gsmap.fidelity import ranking_fidelity
-    from policies.gsmap.train import GaussianMapper
+    from policies.perception.gaussian_map.fidelity import ranking_fidelity
+    from policies.perception.gaussian_map.train import GaussianMapper
 
     print(f"\n2. ranking fidelity of {width} px candidates vs the 128 px reference (128 candidates; map of the 2 initial "
           f"+ 2 candidate views; Spearman / same best view / top-5 overlap; {_load()})")
@@ -169,9 +169,9 @@ def fidelity_table(views: list[SceneViews], width: int) -> None:
 
 def update_table(views: list[SceneViews], steps: list[int | None]) -> None:
     """Section 3: map update time per view and held-out quality (4 ring views around the target)."""
-    from policies.gsmap.config import MapConfig, TrainConfig
-    from policies.gsmap.metrics import evaluate_view
-    from policies.gsmap.train import GaussianMapper
+    from policies.perception.gaussian_map.config import MapConfig, TrainConfig
+    from policies.perception.gaussian_map.metrics import evaluate_view
+    from policies.perception.gaussian_map.train import GaussianMapper
 
     d = MapConfig().train.steps_per_view
     print(f"\n3. map update: 4 views 60 deg apart around the target, held-out view between them (256 px); "
@@ -203,8 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     from activegrasp_env.config import WorldConfig
     from activegrasp_env.world import World
 
-    from policies.gsmap import kernel
-    from policies.gsmap.config import MapConfig
+    from policies.perception.gaussian_map import kernel
+    from policies.perception.gaussian_map.config import MapConfig
 
     rss0 = _rss_mib()
     t = time.perf_counter()

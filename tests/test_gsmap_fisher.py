@@ -6,11 +6,11 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics
-from policies.gsmap.cameras import Cameras
-from policies.gsmap.config import FisherConfig, RenderConfig
-from policies.gsmap.fisher import candidate_fisher, fisher_diagonal, information_gain, training_precision
-from policies.gsmap.gaussians import PARAM_NAMES, GaussianMap
-from policies.gsmap.synthetic import look_at, render_scene
+from policies.perception.gaussian_map.cameras import Cameras
+from policies.perception.gaussian_map.config import FisherConfig, RenderConfig
+from policies.perception.gaussian_map.fisher import candidate_fisher, fisher_diagonal, information_gain, training_precision
+from policies.perception.gaussian_map.gaussians import PARAM_NAMES, GaussianMap
+from policies.perception.gaussian_map.synthetic import look_at, render_scene
 
 
 def _scene(n: int, seed: int) -> GaussianMap:
@@ -26,7 +26,7 @@ def _scene(n: int, seed: int) -> GaussianMap:
 
 
 def _brute_force(g: GaussianMap, cams: Cameras, cfg: FisherConfig, rcfg: RenderConfig) -> list[dict]:
-    from policies.gsmap.render import render
+    from policies.perception.gaussian_map.render import render
 
     g = GaussianMap(**{k: v.detach().clone().requires_grad_(True) for k, v in g.params().items()})
     out = render(g, cams, rcfg)
@@ -87,7 +87,7 @@ def test_fisher_exact_with_cap_and_termination(backend):
     )
     k = CameraIntrinsics(12, 10, 20.0, 20.0, 5.5, 4.5)  # the optical axis hits the centre of pixel (5, 4)
     cams = Cameras.from_poses(np.eye(4), k, torch.float64)
-    from policies.gsmap.render import iter_pairs
+    from policies.perception.gaussian_map.render import iter_pairs
 
     ref = RenderConfig(backend="torch")
     (_, _, pr), = list(iter_pairs(g, cams, ref))
@@ -121,7 +121,7 @@ def test_fisher_means_only_and_chunked_batched():
 def test_training_precision_and_information_gain():
     k = CameraIntrinsics.from_fov(64, 48, 60.0)
     views = [render_scene(look_at(np.array([0.4, 0.0, 0.3]), np.array([0, 0, 0.03])), k)]
-    from policies.gsmap.gaussians import gaussians_from_view
+    from policies.perception.gaussian_map.gaussians import gaussians_from_view
 
     g = gaussians_from_view(views[0], stride=4)
     cfg = FisherConfig(all_params=True, candidate_width=24)
@@ -182,8 +182,8 @@ def test_unconstrained_gaussians_are_left_out_of_the_score():
 
 
 def test_grasp_weights_mark_the_foreground_points():
-    from policies.gsmap.fisher import grasp_weights
-    from policies.gsmap.points import GraspPoints
+    from policies.perception.gaussian_map.fisher import grasp_weights
+    from policies.perception.gaussian_map.points import GraspPoints
 
     g = _scene(10, 0)
     gp = GraspPoints(g.means[[1, 3, 3]], g.means[[0]], torch.tensor([1, 3, 3]), torch.tensor([0]), g.means[1])

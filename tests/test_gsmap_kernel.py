@@ -10,14 +10,14 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics
-from policies.gsmap import kernel
-from policies.gsmap.cameras import Cameras
-from policies.gsmap.config import FisherConfig, MapConfig, RenderConfig, TrainConfig
-from policies.gsmap.fisher import fisher_diagonal
-from policies.gsmap.gaussians import PARAM_NAMES, GaussianMap
-from policies.gsmap.render import iter_pairs, render
-from policies.gsmap.synthetic import look_at, orbit_poses, render_scene
-from policies.gsmap.train import GaussianMapper
+from policies.perception.gaussian_map import kernel
+from policies.perception.gaussian_map.cameras import Cameras
+from policies.perception.gaussian_map.config import FisherConfig, MapConfig, RenderConfig, TrainConfig
+from policies.perception.gaussian_map.fisher import fisher_diagonal
+from policies.perception.gaussian_map.gaussians import PARAM_NAMES, GaussianMap
+from policies.perception.gaussian_map.render import iter_pairs, render
+from policies.perception.gaussian_map.synthetic import look_at, orbit_poses, render_scene
+from policies.perception.gaussian_map.train import GaussianMapper
 
 REF = RenderConfig(backend="torch")
 KER = RenderConfig(backend="numba")

@@ -8,12 +8,12 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics, RGBDView
-from policies.gsmap.cameras import resample_view
-from policies.gsmap.config import MapConfig, TrainConfig
-from policies.gsmap.gaussians import gaussians_from_view
-from policies.gsmap.metrics import evaluate_view
-from policies.gsmap.synthetic import orbit_poses, render_scene
-from policies.gsmap.train import GaussianMapper
+from policies.perception.gaussian_map.cameras import resample_view
+from policies.perception.gaussian_map.config import MapConfig, TrainConfig
+from policies.perception.gaussian_map.gaussians import gaussians_from_view
+from policies.perception.gaussian_map.metrics import evaluate_view
+from policies.perception.gaussian_map.synthetic import orbit_poses, render_scene
+from policies.perception.gaussian_map.train import GaussianMapper
 
 K = CameraIntrinsics.from_fov(256, 192, 60.0)
 

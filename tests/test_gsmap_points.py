@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from policies.gsmap.gaussians import GaussianMap
-from policies.gsmap.config import PointsConfig
-from policies.gsmap.points import farthest_point_sampling, grasp_points
+from policies.perception.gaussian_map.gaussians import GaussianMap
+from policies.perception.gaussian_map.config import PointsConfig
+from policies.perception.gaussian_map.points import farthest_point_sampling, grasp_points
 
 
 def _map_from(points: np.ndarray, target: np.ndarray, opacity: float = 0.9) -> GaussianMap:

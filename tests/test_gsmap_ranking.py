@@ -18,7 +18,7 @@ def scene_map(ycb_world):  # ycb_world (tests/conftest.py): skips locally withou
     from activegrasp_env.protocol import ProtocolConfig, candidate_view_poses, initial_view_poses
     from activegrasp_env.scene import Scene
 
-    from policies.gsmap.train import GaussianMapper
+    from policies.perception.gaussian_map.train import GaussianMapper
 
     ycb_world.load_scene(Scene.load(SCENES / "0002.json"))
     proto = ProtocolConfig()
@@ -31,9 +31,9 @@ def scene_map(ycb_world):  # ycb_world (tests/conftest.py): skips locally withou
 
 
 def test_default_resolution_ranks_like_128px(scene_map):
-    from policies.gsmap.config import FisherConfig
-    from policies.gsmap.fidelity import ranking_fidelity
-    from policies.gsmap.fisher import training_precision
+    from policies.perception.gaussian_map.config import FisherConfig
+    from policies.perception.gaussian_map.fidelity import ranking_fidelity
+    from policies.perception.gaussian_map.fisher import training_precision
 
     m, cands, k = scene_map
     g = m.map.detach()
@@ -55,7 +55,7 @@ def test_grasp_points_keep_the_whole_target(scene_map):
 
     import torch
 
-    from policies.gsmap.points import grasp_points
+    from policies.perception.gaussian_map.points import grasp_points
 
     m, _, _ = scene_map
     with warnings.catch_warnings():

@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics
-from policies.gsmap.cameras import Cameras
-from policies.gsmap.config import RenderConfig
-from policies.gsmap.gaussians import SH_C0, GaussianMap
-from policies.gsmap.render import render, render_view
+from policies.perception.gaussian_map.cameras import Cameras
+from policies.perception.gaussian_map.config import RenderConfig
+from policies.perception.gaussian_map.gaussians import SH_C0, GaussianMap
+from policies.perception.gaussian_map.render import render, render_view
 
 
 def _map(means, scales, opacities, colors, sem=None, dtype=torch.float64) -> GaussianMap:
@@ -90,7 +90,7 @@ def _random_map(n, seed, dtype=torch.float64, spread=0.1, depth=0.0):
 
 
 def _look_at(eye, target):
-    from policies.gsmap.synthetic import look_at
+    from policies.perception.gaussian_map.synthetic import look_at
 
     return look_at(np.asarray(eye, float), np.asarray(target, float))
 

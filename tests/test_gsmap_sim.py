@@ -28,9 +28,9 @@ def sim_views(ycb_dir):  # ycb_dir (tests/conftest.py): skips locally when unset
 
 
 def test_map_reproduces_held_out_sim_view(sim_views):
-    from policies.gsmap.metrics import evaluate_view
-    from policies.gsmap.points import grasp_points
-    from policies.gsmap.train import GaussianMapper
+    from policies.perception.gaussian_map.metrics import evaluate_view
+    from policies.perception.gaussian_map.points import grasp_points
+    from policies.perception.gaussian_map.train import GaussianMapper
 
     train, held = sim_views
     assert held.target_mask.sum() > 500, "target not visible in the held-out view"

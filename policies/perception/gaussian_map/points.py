@@ -74,7 +74,7 @@ def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes:
 
 def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> GraspPoints:
     """Foreground (largest DBSCAN cluster of target Gaussians) and nearby background points, FPS to ``num_points``."""
-    from sklearn.cluster import DBSCAN  # local import: keeps `import policies.gsmap` light
+    from sklearn.cluster import DBSCAN  # local import: keeps `import policies.perception.gaussian_map` light
 
     notes: list[str] = []
     with torch.no_grad():
