@@ -71,9 +71,8 @@ def test_fisher_matches_brute_force_autograd(seed, backend):
             assert _rel_err(fast[name][v], slow[v][name]) < 1e-5, (v, name)
 
 
-@pytest.mark.parametrize("backend", ["torch", "numba"])
-def test_fisher_exact_with_cap_and_termination(backend):
-    # a stack of near-opaque Gaussians on the axis: the 0.99 cap and early termination are active
+def cap_stack_map() -> GaussianMap:
+    """Six near-opaque Gaussians stacked on the optical axis: the 0.99 cap and early termination are active."""
     n = 6
     means = torch.tensor([[0.0, 0.0, 0.5 + 0.1 * i] for i in range(n)], dtype=torch.float64)
     means[:, :2] += torch.tensor([[0.0, 0.0], [0.0, 0.004], [-0.004, 0.0], [0.002, 0.002], [0, 0], [0.001, 0]],
@@ -85,6 +84,14 @@ def test_fisher_exact_with_cap_and_termination(backend):
         sh0=torch.randn(n, 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64),
         semantic_logits=torch.linspace(-2, 2, n, dtype=torch.float64),
     )
+    return g
+
+
+@pytest.mark.parametrize("backend", ["torch", "numba"])
+def test_fisher_exact_with_cap_and_termination(backend):
+    # a stack of near-opaque Gaussians on the axis: the 0.99 cap and early termination are active
+    g = cap_stack_map()
+    n = g.means.shape[0]
     k = CameraIntrinsics(12, 10, 20.0, 20.0, 5.5, 4.5)  # the optical axis hits the centre of pixel (5, 4)
     cams = Cameras.from_poses(np.eye(4), k, torch.float64)
     from policies.perception.gaussian_map.render import iter_pairs

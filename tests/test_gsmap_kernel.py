@@ -18,6 +18,7 @@ from policies.perception.gaussian_map.gaussians import PARAM_NAMES, GaussianMap
 from policies.perception.gaussian_map.render import iter_pairs, render
 from policies.perception.gaussian_map.synthetic import look_at, orbit_poses, render_scene
 from policies.perception.gaussian_map.train import GaussianMapper
+from test_gsmap_fisher import cap_stack_map
 
 REF = RenderConfig(backend="torch")
 KER = RenderConfig(backend="numba")
@@ -112,17 +113,7 @@ def test_kernel_matches_reference_float32():
 
 def test_kernel_fisher_matches_reference_on_cap_stack():
     # the stack of near-opaque Gaussians of test_gsmap_fisher (cap + termination on the optical axis)
-    n = 6
-    means = torch.tensor([[0.0, 0.0, 0.5 + 0.1 * i] for i in range(n)], dtype=torch.float64)
-    means[:, :2] += torch.tensor([[0.0, 0.0], [0.0, 0.004], [-0.004, 0.0], [0.002, 0.002], [0, 0], [0.001, 0]],
-                                 dtype=torch.float64)
-    g = GaussianMap(
-        means=means,
-        log_scales=torch.log(torch.full((n,), 0.02, dtype=torch.float64)),
-        opacity_logits=torch.tensor([8.0, 4.0, 6.0, 5.0, 1.0, 2.0], dtype=torch.float64),
-        sh0=torch.randn(n, 3, generator=torch.Generator().manual_seed(3), dtype=torch.float64),
-        semantic_logits=torch.linspace(-2, 2, n, dtype=torch.float64),
-    )
+    g = cap_stack_map()
     cams = Cameras.from_poses(np.eye(4), CameraIntrinsics(12, 10, 20.0, 20.0, 5.5, 4.5), torch.float64)
     cfg = FisherConfig(w_rgb=0.7, w_depth=3.0, w_semantic=1.0, all_params=True)
     f_ref = fisher_diagonal(g, cams, cfg, REF)
