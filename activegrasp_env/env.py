@@ -21,9 +21,8 @@ from .env_config import EnvConfig
 from .observation import observation_space, workspace_bounds
 from .protocol import candidate_view_poses, initial_view_poses
 from .scene import Scene, ScenePool, shipped_pool_dir
-from .types import Outcome, RGBDView
+from .types import Outcome, RGBDView, grasp_array
 
-GRASP_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw", "width")
 VIEW, GRASP = 0, 1
 MAX_EPISODE_STEPS = 129
 """``max_episode_steps`` of the registered ids: room for a view budget of up to 128 (the default number of
@@ -374,11 +373,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         return int(value)
 
     def _check_grasps(self, value) -> np.ndarray:
-        a = np.asarray(value, dtype=np.float64)
-        if a.ndim == 1:
-            a = a[None]
-        if a.ndim != 2 or a.shape[1] != 8:
-            raise ValueError(f"grasps must be an (N, 8) array with columns {GRASP_COLUMNS}, got shape {a.shape}")
+        a = grasp_array(value)
         if a.shape[0] > self.max_grasps:
             raise ValueError(
                 f"grasps has {a.shape[0]} rows but max_grasps={self.max_grasps} (the action space's grasp Box is "

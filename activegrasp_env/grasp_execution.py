@@ -27,7 +27,7 @@ import pybullet as p
 from .config import GraspConfig, TableConfig
 from .geometry import invert, matrix_to_quat, pose_matrix
 from .hand_driver import HAND_FROM_GRASP, MAX_WIDTH, HandDriver
-from .types import Grasp, GraspResult, Outcome
+from .types import Grasp, GraspResult, Outcome, grasp_array
 
 GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
 
@@ -39,12 +39,7 @@ def as_grasps(grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> list[Grasp
     if isinstance(grasps, Grasp):
         return [grasps]
     if isinstance(grasps, np.ndarray):
-        a = np.asarray(grasps, dtype=np.float64)
-        if a.ndim == 1:
-            a = a[None]
-        if a.ndim != 2 or a.shape[1] != 8:
-            raise ValueError(f"a grasp array must have shape (N, 8) = [x, y, z, qx, qy, qz, qw, width], got {a.shape}")
-        return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in a]
+        return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in grasp_array(grasps)]
     return list(grasps)
 
 

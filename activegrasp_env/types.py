@@ -127,6 +127,20 @@ class Grasp:
     """Opening of the gripper before closing, metres, in (0, 0.08]."""
 
 
+GRASP_COLUMNS = ("x", "y", "z", "qx", "qy", "qz", "qw", "width")
+"""Columns of a grasp row: the grasp frame's position and quaternion (x, y, z, w) in the world, and the width."""
+
+
+def grasp_array(value) -> np.ndarray:
+    """A grasp row or a ranked list of rows as a float64 (N, 8) array; ValueError naming the columns otherwise."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 1:
+        a = a[None]
+    if a.ndim != 2 or a.shape[1] != len(GRASP_COLUMNS):
+        raise ValueError(f"grasps must be an (N, 8) array with columns {GRASP_COLUMNS}, got shape {a.shape}")
+    return a
+
+
 @dataclass
 class GraspResult:
     """What happened when the world executed a (ranked list of) grasp(s)."""

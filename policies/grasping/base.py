@@ -6,9 +6,9 @@ from typing import Sequence
 
 import numpy as np
 
-from activegrasp_env.types import RGBDView
+from activegrasp_env.types import GRASP_COLUMNS, RGBDView
 
-GRASP_ROW = 8
+GRASP_ROW = len(GRASP_COLUMNS)
 """Columns of a grasp row: [x, y, z, qx, qy, qz, qw, width] in the world frame."""
 
 
