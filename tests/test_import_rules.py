@@ -1,7 +1,7 @@
 """The layering rules, checked over the whole tree (no exceptions):
 
 * ``policies/`` sees observations only: of ``activegrasp_env`` it may import the public, simulator-free API
-  (``types``, ``observation``, ``geometry``, ``threads``), and it never reaches into an env's simulator (``.world``,
+  (``types``, ``observation``, ``geometry``, ``threads``, ``point_sets``), and it never reaches into an env's simulator (``.world``,
   ``.views``) through ``unwrapped``.
 * Only ``activegrasp_env`` imports pybullet (``tests/`` may, to check the physics itself).
 """
@@ -13,7 +13,8 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PUBLIC_API = {"activegrasp_env.types", "activegrasp_env.observation", "activegrasp_env.geometry", "activegrasp_env.threads"}
+PUBLIC_API = {"activegrasp_env.types", "activegrasp_env.observation", "activegrasp_env.geometry", "activegrasp_env.threads",
+              "activegrasp_env.point_sets"}
 SIMULATOR_ATTRIBUTES = {"world", "_world"}
 """Never read by a policy, on anything."""
 ENV_INTERNALS = {"views", "_views", "_obs", "_candidate_q"}

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from activegrasp_env import point_sets
+
 
 @dataclass(frozen=True)
 class RenderConfig:
@@ -185,9 +187,9 @@ class PointsConfig:
     min_cluster_fraction: float = 0.5
     """Fallback: if the largest cluster holds less than this fraction of the foreground Gaussians (or there is
     no cluster), min_samples is halved (down to 3) and DBSCAN rerun; every relaxation is reported."""
-    background_radius: float = 0.15
+    background_radius: float = point_sets.BACKGROUND_RADIUS
     """Background Gaussians are taken within this radius (metres) of the foreground centre."""
-    num_points: int = 512
+    num_points: int = point_sets.NUM_POINTS
     """Each set is down-sampled to this many points by farthest point sampling."""
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from activegrasp_env import point_sets
+
 from .config import PointsConfig
 from .gaussians import GaussianMap
 
@@ -43,23 +45,9 @@ class GraspPoints:
 
 
 def farthest_point_sampling(points: torch.Tensor, k: int) -> torch.Tensor:
-    """Indices of ``k`` points chosen by farthest point sampling, starting at the point nearest the centroid."""
-    n = points.shape[0]
-    if n == 0:
-        raise ValueError("farthest point sampling needs at least one point")
-    if k < 1:
-        raise ValueError(f"k must be >= 1, got {k}")
-    with torch.no_grad():
-        p = points.detach().double()
-        cur = int(torch.argmin(((p - p.mean(0)) ** 2).sum(1)))
-        m = min(k, n)
-        out = torch.empty(m, dtype=torch.long)
-        dist = torch.full((n,), float("inf"), dtype=torch.float64)
-        for i in range(m):
-            out[i] = cur
-            dist = torch.minimum(dist, ((p - p[cur]) ** 2).sum(1))
-            cur = int(torch.argmax(dist))  # first maximum: deterministic
-    return out
+    """Indices (long tensor) of ``k`` points by farthest point sampling: the shared rule of
+    :func:`activegrasp_env.point_sets.farthest_point_sampling` (start nearest the centroid, first maximum)."""
+    return torch.as_tensor(point_sets.farthest_point_sampling(points.detach().double().numpy(), k), dtype=torch.long)
 
 
 def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes: list[str]) -> torch.Tensor:
