@@ -49,8 +49,9 @@ class FreeHand(HandDriver):
         T[:3, 3] = self.PARK
         self.teleport(T)
 
-    def _drive(self, T: np.ndarray) -> None:
-        pos, q = matrix_to_pose(T)
+    def _drive(self, T: np.ndarray, q: np.ndarray | None = None) -> None:
+        """Hold the hand at ``T``; ``q``, if given, is ``T``'s rotation as a quaternion (saves converting it)."""
+        pos, q = (T[:3, 3], q) if q is not None else matrix_to_pose(T)
         self.drive_target = np.array(T, dtype=np.float64)
         p.changeConstraint(self.constraint, pos.tolist(), q.tolist(), maxForce=self.max_force, physicsClientId=self.client)
 
@@ -60,9 +61,10 @@ class FreeHand(HandDriver):
         dist = float(np.linalg.norm(goal[:3, 3] - start[:3, 3]))
         n = max(1, int(np.ceil(dist / speed / self.dt)))
         T = goal.copy()
+        q = matrix_to_pose(T)[1]  # the orientation is the goal's all along
         for i in range(1, n + 1):
             T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * (i / n)
-            self._drive(T)
+            self._drive(T, q)
             step()
         for _ in range(12):
             step()

@@ -8,6 +8,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp demo --out out/demo           # a few env episodes and the view sheet
     activegrasp bench world|env|map|reach     # the speed and reachability benchmarks
     activegrasp scenes                        # regenerate the fixed benchmark scene files
+    activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
     activegrasp objects procedural-list       # regenerate the procedural object list
 
 Modules are imported only when their subcommand runs, so ``activegrasp --help`` is instant.
@@ -24,6 +25,7 @@ COMMANDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "verify": ("activegrasp_env.assets", ("verify",), "check a local copy of the object files"),
     "demo": ("benchmarks.demo", (), "run a few env episodes and write the view sheet"),
     "scenes": ("benchmarks.make_scenes", (), "regenerate the fixed benchmark scene files"),
+    "data": ("activegrasp_env.grasp_data.generate", (), "labelled grasp datasets: data generate|info"),
 }
 """subcommand -> (module, arguments put before the user's, help)."""
 

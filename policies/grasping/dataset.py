@@ -1,0 +1,95 @@
+"""A PyTorch ``Dataset`` over grasp-data shards (made by ``activegrasp data generate``; see ``docs/grasp_data.md``).
+
+One item is one scene: the model's input points, its labelled grasps and its SDF samples. Splits are by
+*object*: ``"train"`` and ``"val"`` scenes have disjoint target objects (the manifest lists the validation
+objects); a dataset made on YCB objects is the ``"test"`` split. Reads files only (no simulator).
+"""
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+SPLITS = ("train", "val", "test", "all")
+_PER_SCENE = ("points", "sdf_points", "sdf", "scene_index", "target_name")
+_PER_GRASP = ("grasps", "success", "outcome", "reason", "source")
+
+
+def _load(path: Path) -> dict[str, np.ndarray]:
+    keys = (*_PER_SCENE, *_PER_GRASP, "grasp_offsets")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in keys}
+    except (OSError, ValueError, KeyError, EOFError) as e:
+        raise ValueError(f"{path}: not a readable grasp-data shard ({e}); regenerate it with activegrasp data generate") from e
+
+
+class GraspDataset(Dataset):
+    """Scenes of a grasp dataset directory, filtered by split; items are dicts of tensors.
+
+    Item keys: ``points`` (1024, 4) float32 ``[x y z l]``; ``grasps`` (G, 8) float32; ``success`` (G,) bool;
+    ``outcome``, ``reason``, ``source`` (G,) int64 codes (names in the manifest); ``sdf_points`` (S, 3) and
+    ``sdf`` (S,) float32; ``scene_index`` and ``target_name``. ``G`` varies by scene: batch with
+    :func:`collate_scenes` or sample a fixed number of grasps per scene in the training loop.
+    """
+
+    def __init__(self, root: str | os.PathLike, split: str = "train"):
+        self.root = Path(root)
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        mpath = self.root / "manifest.json"
+        if not mpath.is_file():
+            raise FileNotFoundError(f"{self.root} has no manifest.json: make a dataset with "
+                                    f"activegrasp data generate --out {self.root} --scenes N")
+        self.manifest = json.loads(mpath.read_text())
+        test = bool(self.manifest["split"]["test"])
+        if split == "test" and not test:
+            raise ValueError(f"{self.root} is a training dataset ({self.manifest['object_set']}); its splits are 'train' and 'val'")
+        if split in ("train", "val") and test:
+            raise ValueError(f"{self.root} is a test dataset (YCB objects): use split='test'")
+        val = set(self.manifest["split"]["val_objects"])
+        self.split = split
+        self._shards = [_load(self.root / name) for name in sorted(self.manifest["shards"])]
+        self._items: list[tuple[int, int]] = []
+        for s, a in enumerate(self._shards):
+            for i, name in enumerate(a["target_name"].tolist()):
+                if split in ("all", "test") or (name in val) == (split == "val"):
+                    self._items.append((s, i))
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __getitem__(self, k: int) -> dict:
+        s, i = self._items[k]
+        a = self._shards[s]
+        lo, hi = int(a["grasp_offsets"][i]), int(a["grasp_offsets"][i + 1])
+        out = {key: torch.from_numpy(np.ascontiguousarray(a[key][i])) for key in ("points", "sdf_points", "sdf")}
+        out["scene_index"] = int(a["scene_index"][i])
+        out["target_name"] = str(a["target_name"][i])
+        out["grasps"] = torch.from_numpy(a["grasps"][lo:hi].copy())
+        out["success"] = torch.from_numpy(a["success"][lo:hi].copy())
+        for key in ("outcome", "reason", "source"):
+            out[key] = torch.from_numpy(a[key][lo:hi].astype(np.int64))
+        return out
+
+    def targets(self) -> list[str]:
+        """Target object names of the items, in order."""
+        return [str(self._shards[s]["target_name"][i]) for s, i in self._items]
+
+    def success_ratio(self) -> float:
+        """Share of successful grasps over the split."""
+        n = sum(int(self._shards[s]["grasp_offsets"][i + 1] - self._shards[s]["grasp_offsets"][i]) for s, i in self._items)
+        k = sum(int(self[j]["success"].sum()) for j in range(len(self)))
+        return k / max(n, 1)
+
+
+def collate_scenes(items: list[dict]) -> dict:
+    """Stack the fixed-size per-scene tensors; keep the per-grasp tensors as lists (their lengths differ)."""
+    out = {key: torch.stack([it[key] for it in items]) for key in ("points", "sdf_points", "sdf")}
+    for key in ("grasps", "success", "outcome", "reason", "source", "target_name", "scene_index"):
+        out[key] = [it[key] for it in items]
+    return out
