@@ -299,7 +299,7 @@ def test_registered_ids_have_a_time_limit_that_fits_the_protocol():
         ({"image_size": 64}, r"image_size must be an int >= 256 .*got 64"),
         ({"image_size": (320, 64)}, r"image_size must be .*\(width, height\).*got \(320, 64\)"),
         ({"renderer": "opengl"}, r"renderer must be one of \('tiny', 'egl'\)"),
-        ({"object_set": "kitchen"}, r"object_set must be one of \('procedural', 'ycb'\)"),
+        ({"object_set": "kitchen"}, r"object_set must be one of \('procedural', 'ycb', 'primitives', 'training'\)"),
         ({"gripper": "free_hand"}, r"gripper must be 'arm'"),
         ({"view_cost": float("nan")}, r"view_cost must be a finite number"),
         ({"scene_source": "disk"}, r"scene_source must be one of \('auto', 'pool', 'generate'\)"),

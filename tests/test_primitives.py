@@ -50,7 +50,7 @@ def _files(root: Path) -> dict[str, bytes]:
 
 def test_names(prims):
     names = prims.names()
-    assert len(names) == 12 * len(KINDS) == 120 and names == sorted(names) and len(set(names)) == 120
+    assert len(names) == 40 * len(KINDS) == 400 and names == sorted(names) and len(set(names)) == 400
     assert all(re.fullmatch(r"primitives/[a-z]+_\d\d", n) for n in names)
     assert {n.split("/")[1].rsplit("_", 1)[0] for n in names} == set(KINDS)
     assert prims.root == Path(prims.root.parents[1]) / "primitives" / cache_key(0, 12)
@@ -177,7 +177,7 @@ def test_training_union(cache, prims):
     t = get_object_set("training", cache_dir=cache)
     proc = ProceduralObjectSet()
     assert t.name == "training" and isinstance(t, UnionObjectSet)
-    assert set(t.names()) == set(proc.names()) | set(prims.names()) and len(t) == len(proc) + 120
+    assert set(t.names()) == set(proc.names()) | set(prims.names()) and len(t) == len(proc) + 400
     assert t.spec("primitives/mug_02") == prims.spec("primitives/mug_02")
     assert t.spec(proc.names()[0]) == proc.spec(proc.names()[0])
     with pytest.raises(ValueError, match="did you mean .*'primitives/bowl_01'"):

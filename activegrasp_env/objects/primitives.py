@@ -466,7 +466,7 @@ class PrimitiveObjectSet(ObjectSet):
 
     name = "primitives"
 
-    def __init__(self, cache_dir: str | os.PathLike | None = None, per_kind: int = 12, seed: int = 0):
+    def __init__(self, cache_dir: str | os.PathLike | None = None, per_kind: int = 40, seed: int = 0):
         if int(per_kind) < 1:
             raise ValueError(f"per_kind must be >= 1, got {per_kind}")
         self.per_kind, self.seed = int(per_kind), int(seed)

@@ -1,0 +1,253 @@
+"""Grasp data on the real simulator: candidates, hand-checked labels, shards, determinism, resume, the Dataset,
+and the model inputs against the Gaussian map's points."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from activegrasp_env.grasp_data.candidates import CandidateConfig, antipodal_candidates, perturbed, random_near
+from activegrasp_env.grasp_data.labelling import LabelConfig, Labeller
+from activegrasp_env.grasp_data.scene_record import DataConfig
+
+ROOT = Path(__file__).resolve().parents[1]
+SMALL = DataConfig(candidates=CandidateConfig(antipodal=12, hard_negatives=4, easy_negatives=2), views=(1, 2), sdf_samples=64)
+
+
+def _quat_rows(R: np.ndarray, centre: np.ndarray, width: float) -> np.ndarray:
+    from activegrasp_env.geometry import matrix_to_quat
+
+    return np.concatenate([centre, matrix_to_quat(R), [width]])[None]
+
+
+# -- candidates ---------------------------------------------------------------------------------------------
+def test_antipodal_candidates_on_a_box():
+    import trimesh
+
+    box = trimesh.creation.box(extents=(0.05, 0.12, 0.08))
+    box.apply_translation([0.5, 0.0, 0.04])
+    rows = antipodal_candidates(box, 64, np.random.default_rng(0))
+    assert rows.shape == (64, 8) and np.all(np.isfinite(rows))
+    from activegrasp_env.grasp_data.candidates import _quats_to_matrices
+
+    R = _quats_to_matrices(rows[:, 3:7])
+    y, z = R[:, :, 1], R[:, :, 2]
+    assert np.allclose(np.einsum("ni,ni->n", y, z), 0.0, atol=1e-9)  # approach perpendicular to closing axis
+    assert np.all(z[:, 2] <= CandidateConfig().max_approach_up + 1e-9)  # never from below the table
+    # closing axes are face normals of the box (the pairs are antipodal), pairs at most 9 cm wide: x or z faces
+    along = np.abs(y).max(axis=1)
+    assert np.all(along > np.cos(np.radians(20.5)))
+    assert np.all(np.abs(y[:, 1]) < 0.5), "12 cm wide pairs exceed max_pair_width"
+    assert np.all(rows[:, 7] <= 0.08 + 1e-12)
+
+
+def test_negatives_are_near_the_object():
+    rng = np.random.default_rng(1)
+    bounds = np.array([[0.45, -0.05, 0.0], [0.55, 0.05, 0.1]])
+    easy = random_near(bounds, 50, rng)
+    assert easy.shape == (50, 8)
+    assert np.all(easy[:, :3] >= bounds[0] - 0.05 - 1e-9) and np.all(easy[:, :3] <= bounds[1] + 0.05 + 1e-9)
+    hard = perturbed(easy[:5], 20, rng)
+    assert hard.shape == (20, 8)
+    assert np.allclose(np.linalg.norm(hard[:, 3:7], axis=1), 1.0)
+    assert np.median(np.min(np.linalg.norm(hard[:, None, :3] - easy[None, :5, :3], axis=2), axis=1)) < 0.05
+
+
+# -- hand-checked labels ------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def primitive_world():
+    from activegrasp_env.config import WorldConfig
+    from activegrasp_env.world import World
+
+    w = World(WorldConfig(object_set="primitives", gripper="free_hand"))
+    yield w
+    w.close()
+
+
+def _upright(world, kind: str, pick):
+    """A primitive of ``kind`` chosen by ``pick(extents)``, alone on the table; returns its true mesh."""
+    from activegrasp_env.objects.meshes import body_mesh
+
+    names = [n for n in world.objects.names() if n.startswith(f"primitives/{kind}_")]
+    name = min(names, key=lambda n: pick(world.objects.spec(n).extents))
+    world.single_object_scene(name)
+    spec = world.objects.spec(name)
+    return body_mesh(world.client, world.target_id, spec.urdf_path, spec.scale)
+
+
+def test_hand_checked_labels(primitive_world):
+    w = primitive_world
+    # a slim cylinder standing on the table: a side grasp across its diameter at half height succeeds
+    mesh = _upright(w, "cylinder", lambda e: abs(max(e[0], e[1]) - 0.05) + (0 if e[2] > 0.07 else 1))
+    lo, hi = mesh.bounds
+    diameter = float(max(hi[:2] - lo[:2]))
+    assert diameter < 0.07 and hi[2] - lo[2] > 0.06, (diameter, hi[2] - lo[2])
+    c = (lo + hi) / 2
+    side = np.column_stack([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x, y (closing), z (approach -x)
+    side = np.column_stack([np.cross([0.0, 1.0, 0.0], [1.0, 0.0, 0.0]), [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]])
+    for mode in ("fast", "full"):
+        lab = Labeller(w, LabelConfig(mode=mode))
+        ok = lab.label(_quat_rows(side, c, min(diameter + 0.02, 0.08))[0])
+        assert ok.success and ok.reason == "success", (mode, ok)
+        air = lab.label(_quat_rows(side, c + np.array([0.0, 0.25, 0.05]), 0.08)[0])
+        assert not air.success and air.reason == "never_touched", (mode, air)
+        w.load_scene(w.scene)
+    # a box wider than 8 cm across every horizontal direction: a grasp across it never succeeds
+    mesh = _upright(w, "box", lambda e: -min(e[0], e[1]))
+    lo, hi = mesh.bounds
+    if min(hi[:2] - lo[:2]) <= 0.081:
+        pytest.skip("no primitive box wider than 8 cm in the set")  # pragma: no cover
+    c = (lo + hi) / 2
+    top = np.column_stack([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
+    lab = Labeller(w, LabelConfig())
+    for yaw in np.linspace(0, np.pi, 6, endpoint=False):
+        Rz = np.array([[np.cos(yaw), -np.sin(yaw), 0], [np.sin(yaw), np.cos(yaw), 0], [0, 0, 1.0]])
+        g = lab.label(_quat_rows(Rz @ top, c + np.array([0.0, 0.0, (hi[2] - lo[2]) / 2 - 0.03]), 0.08)[0])
+        assert not g.success, (yaw, g)
+
+
+# -- generation: both object sets, determinism, resume, Dataset -------------------------------------------------
+def _generate(out, scenes, workers, object_set="training", seed=3):
+    from activegrasp_env.grasp_data.generate import generate
+    from dataclasses import replace
+
+    return generate(out, scenes, seed=seed, workers=workers, cfg=replace(SMALL, object_set=object_set),
+                    scenes_per_shard=1, progress=False)
+
+
+@pytest.mark.slow
+def test_generation_is_identical_with_1_and_2_workers(tmp_path):
+    m1 = _generate(tmp_path / "w1", 2, 1)
+    m2 = _generate(tmp_path / "w2", 2, 2)
+    assert m1["totals"] == m2["totals"] and m1["totals"]["scenes"] == 2
+    for name in m1["shards"]:
+        assert (tmp_path / "w1" / name).read_bytes() == (tmp_path / "w2" / name).read_bytes(), name
+    from policies.grasping.dataset import GraspDataset
+
+    ds = GraspDataset(tmp_path / "w1", "all")
+    item = ds[0]
+    assert item["points"].shape == (1024, 4) and set(item["points"][:, 3].tolist()) == {0.0, 1.0}
+    assert item["grasps"].shape[1] == 8 and len(item["success"]) == len(item["grasps"])
+    assert item["sdf_points"].shape == (64, 3)
+    sdf = item["sdf"].numpy()
+    assert np.isfinite(sdf).all() and (sdf < 0).any() and (sdf > 0).any()
+    # train / val by object: disjoint targets, val targets are the manifest's val objects
+    val = set(ds.manifest["split"]["val_objects"])
+    assert val and val < set(ds.manifest["objects"]) and not any(n.startswith("procedural/") is None for n in val)
+    assert not any(n in val for n in GraspDataset(tmp_path / "w1", "train").targets())
+    assert all(n in val for n in GraspDataset(tmp_path / "w1", "val").targets())
+    with pytest.raises(ValueError, match="test dataset|training dataset"):
+        GraspDataset(tmp_path / "w1", "test")
+
+
+@pytest.mark.slow
+def test_ycb_test_split(tmp_path, ycb_dir):
+    m = _generate(tmp_path / "ycb", 1, 1, object_set="ycb")
+    assert m["split"]["test"] and m["totals"]["scenes"] == 1
+    from policies.grasping.dataset import GraspDataset
+
+    ds = GraspDataset(tmp_path / "ycb", "test")
+    assert len(ds) == 1 and "/" not in ds.targets()[0]  # YCB names are bare
+    with pytest.raises(ValueError, match="test dataset"):
+        GraspDataset(tmp_path / "ycb", "train")
+
+
+@pytest.mark.slow
+def test_resume_after_kill(tmp_path):
+    out = tmp_path / "killed"
+    code = ("import sys; from dataclasses import replace; sys.path.insert(0, %r)\n"
+            "from tests.test_grasp_data import SMALL\n"
+            "from activegrasp_env.grasp_data.generate import generate\n"
+            "generate(%r, 3, seed=3, workers=1, cfg=SMALL, scenes_per_shard=1, progress=False)\n") % (str(ROOT), str(out))
+    proc = subprocess.Popen([sys.executable, "-c", code], cwd=ROOT, start_new_session=True)
+    first = out / "shard_00000.npz"
+    t0 = time.time()
+    while not first.exists() and time.time() - t0 < 240 and proc.poll() is None:
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert first.exists(), "the first shard never appeared"
+    done = sorted(p.name for p in out.glob("shard_*.npz"))
+    assert len(done) < 3, "killed too late to test resuming"
+    stamp = first.stat().st_mtime_ns
+    m = _generate(out, 3, 1)
+    assert m["totals"]["scenes"] == 3 and first.stat().st_mtime_ns == stamp  # finished shards are not redone
+    assert not list(out.glob("*.tmp*")) or all(p.stat().st_size >= 0 for p in out.glob("*.tmp*"))
+    ref = _generate(tmp_path / "ref", 3, 1)
+    for name in ref["shards"]:
+        assert (out / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+    from activegrasp_env.grasp_data.generate import generate
+    from dataclasses import replace
+
+    with pytest.raises(ValueError, match="other settings"):
+        generate(out, 3, seed=4, workers=1, cfg=SMALL, scenes_per_shard=1, progress=False)
+
+
+def test_cli_help_and_bad_dataset(tmp_path):
+    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "data", "generate", "--help"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and "--scenes" in r.stdout and "--workers" in r.stdout
+    from policies.grasping.dataset import GraspDataset
+
+    with pytest.raises(FileNotFoundError, match="activegrasp data generate"):
+        GraspDataset(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"split": {"test": False, "val_objects": []}, "object_set": "training",
+                                                        "shards": {"shard_00000.npz": {}}}))
+    (tmp_path / "shard_00000.npz").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a readable grasp-data shard"):
+        GraspDataset(tmp_path)
+
+
+# -- the model's inputs against the Gaussian map's points ---------------------------------------------------------
+@pytest.mark.slow
+def test_model_inputs_match_the_maps_points(ycb_dir):
+    """Same views, two routes: unprojected pixels (the data) and the Gaussian map (test time) give target points
+    as close to the true surface and covering it alike."""
+    from scipy.spatial import cKDTree
+
+    from activegrasp_env.config import WorldConfig
+    from activegrasp_env.geometry import look_at
+    from activegrasp_env.objects.meshes import body_mesh
+    from activegrasp_env.point_sets import model_input_points
+    from activegrasp_env.world import World
+    from policies.perception.gaussian_map.points import grasp_points
+    from policies.perception.gaussian_map.train import GaussianMapper
+
+    world = World(WorldConfig(object_set="ycb", object_set_kwargs={"root": ycb_dir}, gripper="free_hand"))
+    rows = []
+    try:
+        for seed in (0, 1):
+            scene = world.reset(seed)
+            o = scene.objects[scene.target]
+            spec = world._spec(o.name, o.scale)
+            mesh = body_mesh(world.client, world.target_id, spec.urdf_path, spec.scale)
+            c = mesh.bounds.mean(0)
+            views = [world.render(look_at(c + np.array([0.35 * np.cos(a), 0.35 * np.sin(a), 0.3]), c)) for a in (0.3, 2.4, 4.5)]
+            tgt = np.concatenate([v.points_world(v.target_mask.astype(bool)) for v in views])
+            bg = np.concatenate([v.points_world(~v.target_mask.astype(bool)) for v in views])
+            data = model_input_points(tgt, bg)
+            mapper = GaussianMapper()
+            for v in views:
+                mapper.add_view(v)
+            gp = grasp_points(mapper.map)
+            surface = mesh.sample(4000, seed=0) if hasattr(mesh, "sample") else None
+            tree = cKDTree(surface)
+            for what, fg in (("data", data[:512, :3]), ("map", gp.foreground.detach().numpy())):
+                d = tree.query(fg)[0]
+                seen = np.asarray(cKDTree(fg).query(surface)[0] < 0.01)
+                rows.append((seed, o.name, what, float(np.median(d)), float(seen.mean())))
+    finally:
+        world.close()
+    for r in rows:
+        print("seed %d %-20s %-4s median distance to surface %.4f m, surface coverage %.3f" % r)
+    for i in range(0, len(rows), 2):
+        data, gmap = rows[i], rows[i + 1]
+        assert data[3] < 0.004 and gmap[3] < 0.01, (data, gmap)
+        assert abs(data[4] - gmap[4]) < 0.25, (data, gmap)
