@@ -54,8 +54,13 @@ def settings(cfg: DataConfig, seed: int, scenes_per_shard: int) -> dict:
     from ..config import GraspConfig, WorldConfig
 
     w = WorldConfig()
-    return {"format": FORMAT, "data": asdict(cfg), "seed": int(seed), "scenes_per_shard": int(scenes_per_shard),
-            "executor": {"grasp": asdict(GraspConfig()), "time_step": w.time_step, "solver_iterations": w.solver_iterations}}
+    return _json_round_trip({"format": FORMAT, "data": asdict(cfg), "seed": int(seed), "scenes_per_shard": int(scenes_per_shard),
+            "executor": {"grasp": asdict(GraspConfig()), "time_step": w.time_step, "solver_iterations": w.solver_iterations}})
+
+
+def _json_round_trip(d: dict) -> dict:
+    """``d`` as it reads back from the manifest (tuples become lists), so settings compare equal."""
+    return json.loads(json.dumps(d))
 
 
 def run_shard(out: str, index: int, first: int, n: int, seed: int, cfg: DataConfig) -> dict:
@@ -100,6 +105,8 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
              "test": cfg.object_set == "ycb"}
     jobs = [(j, j * scenes_per_shard, min(scenes_per_shard, scenes - j * scenes_per_shard))
             for j in range((scenes + scenes_per_shard - 1) // scenes_per_shard)]
+    for stale in out.glob("shard_*.npz.tmp*"):  # partial files of a killed run: never complete, never read
+        stale.unlink()
     done, todo = {}, []
     for j, first, n in jobs:
         path = out / shard_name(j)
