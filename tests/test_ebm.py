@@ -1,0 +1,207 @@
+"""The grasp energy model's maths, checked rather than trusted: SE(3) maps, equivariance, the AP loss, DSM
+gradients against finite differences, Langevin on a known energy, the temperature, checkpoints."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from policies.grasping.ebm import se3
+from policies.grasping.ebm.checkpoint import load_checkpoint, save_checkpoint
+from policies.grasping.ebm.losses import binned_ap, dsm_loss, exact_ap, perturb, sigma_of
+from policies.grasping.ebm.model import GraspEnergyModel, twist_gradient
+from policies.grasping.ebm.network import NetworkConfig
+from policies.grasping.ebm.sampler import SamplerConfig, langevin
+
+D = torch.float64
+SMALL_NET = NetworkConfig(channels=8, knn=8, hidden=32, noise_features=8)
+
+
+def _random_twists(n, max_angle=3.0, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(n, 6, generator=g, dtype=D)
+    axis = x[:, 3:] / x[:, 3:].norm(dim=1, keepdim=True)
+    x[:, 3:] = axis * torch.rand(n, 1, generator=g, dtype=D) * max_angle
+    return x
+
+
+def test_se3_maps_round_trip():
+    x = _random_twists(500)
+    assert torch.allclose(se3.log(se3.exp(x)), x, atol=1e-9)
+    tiny = x * 1e-6
+    assert torch.allclose(se3.log(se3.exp(tiny)), tiny, atol=1e-12)
+    R = se3.exp(x)[:, :3, :3]
+    assert torch.allclose(R @ R.transpose(1, 2), torch.eye(3, dtype=D).expand(500, 3, 3), atol=1e-12)
+    assert torch.allclose(se3.quat_to_matrix(se3.matrix_to_quat(R)), R, atol=1e-12)
+    rows = torch.cat([x[:, :3], se3.matrix_to_quat(R), torch.full((500, 1), 0.05, dtype=D)], 1)
+    T, w = se3.rows_to_poses(rows)
+    assert torch.allclose(se3.poses_to_rows(T, w), rows, atol=1e-12)
+
+
+def _scene(B=2, N=256, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    pts = torch.randn(B, N, 4, generator=g, dtype=D) * 0.05
+    pts[..., 3] = (torch.arange(N) < N // 2).to(D)
+    return pts
+
+
+def test_logits_and_sdf_are_invariant_to_rigid_motions():
+    torch.manual_seed(0)
+    model = GraspEnergyModel(SMALL_NET).double()
+    pts = _scene()
+    T = se3.exp(_random_twists(2 * 16, seed=1).view(2, 16, 6) * torch.tensor([0.05] * 3 + [1.0] * 3, dtype=D))
+    w = torch.full((2, 16), 0.05, dtype=D)
+    M = se3.exp(torch.tensor([0.3, -0.2, 0.1, 0.4, -1.1, 2.0], dtype=D))
+    pts2 = pts.clone()
+    pts2[..., :3] = pts[..., :3] @ M[:3, :3].T + M[:3, 3]
+    s1, s2 = model.encode(pts), model.encode(pts2)
+    a1 = model.net.logits(s1, T, w, 0.1)
+    a2 = model.net.logits(s2, M @ T, w, 0.1)
+    assert a1.abs().mean() > 1e-3
+    assert torch.allclose(a1, a2, atol=1e-10)
+    q = torch.randn(2, 32, 3, dtype=D) * 0.05
+    assert torch.allclose(model.net.sdf(s1, q), model.net.sdf(s2, q @ M[:3, :3].T + M[:3, 3]), atol=1e-10)
+    # the encoder's vector features rotate with the scene (equivariance), its frame too
+    f1, Z1 = model.net.encoder(s1["x"], s1["label"])
+    f2, Z2 = model.net.encoder(s2["x"], s2["label"])
+    assert torch.allclose(f1 @ M[:3, :3].T, f2, atol=1e-10) and torch.allclose(Z1 @ M[:3, :3].T, Z2, atol=1e-10)
+
+
+def test_binned_ap_is_exact_in_the_sharp_bin_limit():
+    g = torch.Generator().manual_seed(0)
+    bins = 101
+    idx = torch.randperm(bins, generator=g)[:40]
+    scores = idx.to(D) / (bins - 1)  # every score on its own bin centre
+    labels = torch.rand(40, generator=g) < 0.4
+    assert abs(float(binned_ap(scores, labels, bins)) - exact_ap(scores, labels)) < 1e-12
+    # coarse bins smooth it; perfect ranking gives 1 at any resolution
+    perfect = torch.where(labels, 0.9, 0.1).to(D)
+    assert abs(float(binned_ap(perfect, labels, 20)) - 1.0) < 1e-12
+    s = scores.clone().requires_grad_(True)
+    binned_ap(s, labels, 20).backward()
+    assert s.grad.abs().sum() > 0
+
+
+def test_noise_schedule():
+    k = torch.tensor([0.01, 0.5, 1.0], dtype=D)
+    s = sigma_of(k)
+    assert torch.allclose(s ** 2, (0.5 ** (2 * k) - 1) / (2 * np.log(0.5)))
+    assert torch.all(s[1:] > s[:-1]) and abs(float(s[-1]) - np.sqrt(0.375 / np.log(2))) < 1e-12
+
+
+class ToyEnergy(torch.nn.Module):
+    """E(g) = |log(m^-1 g)|^2_W / 2 for a learnable mode m = exp(theta) (an exact score is known)."""
+
+    def __init__(self):
+        super().__init__()
+        self.theta = torch.nn.Parameter(torch.tensor([0.02, -0.01, 0.03, 0.2, -0.1, 0.3], dtype=D))
+        self.weights = torch.tensor([400.0, 400.0, 400.0, 4.0, 4.0, 4.0], dtype=D)
+
+    def energy(self, T):
+        m = se3.exp(self.theta)
+        return 0.5 * (self.weights * se3.log(torch.linalg.inv(m) @ T) ** 2).sum(-1)
+
+
+def test_dsm_gradient_matches_finite_differences():
+    toy = ToyEnergy()
+    gen = torch.Generator().manual_seed(0)
+    T0 = se3.exp(_random_twists(64, max_angle=0.5, seed=3) * torch.tensor([0.05] * 3 + [1.0] * 3, dtype=D))
+    sig = sigma_of(torch.rand(64, generator=gen, dtype=D) * 0.9 + 0.05)
+    Tt, eps = perturb(T0, sig, 0.1, gen)
+
+    def loss():
+        _, g = twist_gradient(toy.energy, Tt, 0.1, create_graph=True)
+        return dsm_loss(g, eps, sig)
+
+    L = loss()
+    (grad,) = torch.autograd.grad(L, toy.theta)
+    h = 1e-6
+    fd = torch.zeros(6, dtype=D)
+    for i in range(6):
+        with torch.no_grad():
+            toy.theta[i] += h
+        up = float(loss().detach())
+        with torch.no_grad():
+            toy.theta[i] -= 2 * h
+        dn = float(loss().detach())
+        with torch.no_grad():
+            toy.theta[i] += h
+        fd[i] = (up - dn) / (2 * h)
+    assert torch.allclose(grad, fd, rtol=1e-5, atol=1e-7), (grad, fd)
+
+
+class TwoModes(torch.nn.Module):
+    """Two Gaussian wells on SE(3) (std ``s`` in the sampler's scaled twist coordinates: 1 cm, 0.1 rad), each
+    smoothed by the noise level as a trained model's energy is: E_sigma = -log sum_i exp(-|u_i|^2 / 2(s^2 + sigma^2))."""
+
+    def __init__(self, modes, s=0.1):
+        super().__init__()
+        self.modes, self.s = modes, s
+        self.scale = torch.tensor([0.1] * 3 + [1.0] * 3, dtype=D)
+
+    def energy_and_grad(self, scene, T, width, sigma, which=0, translation_scale=0.1, create_graph=False):
+        def E(Tp):
+            u = torch.stack([se3.log(torch.linalg.inv(m) @ Tp) / self.scale for m in self.modes], -1)  # (..., 6, 2)
+            return -torch.logsumexp(-(u ** 2).sum(-2) / (2 * (self.s ** 2 + sigma ** 2)), -1)
+        return twist_gradient(E, T, translation_scale, create_graph)
+
+
+def test_langevin_concentrates_on_the_modes():
+    modes = [se3.exp(torch.tensor([0.5, 0.0, 0.05, 0.0, 2.0, 0.0], dtype=D)),
+             se3.exp(torch.tensor([0.5, 0.08, 0.05, 1.5, 0.0, 0.0], dtype=D))]
+    gen = torch.Generator().manual_seed(0)
+    # start spread widely around the two modes' midpoint region: 5 cm, and any orientation
+    start = se3.exp(torch.tensor([0.5, 0.04, 0.05, 0.0, 0.0, 0.0], dtype=D)).expand(1, 256, 4, 4)
+    start = start @ se3.exp(torch.randn(1, 256, 6, generator=gen, dtype=D) * torch.tensor([0.05] * 3 + [1.5] * 3, dtype=D))
+    T = langevin(TwoModes(modes), {}, start.contiguous(), SamplerConfig(), gen)
+    u = torch.stack([se3.log(torch.linalg.inv(m) @ T[0]) for m in modes], 0)  # (2, G, 6)
+    near = (u[..., :3].norm(dim=-1) < 0.01) & (u[..., 3:].norm(dim=-1) < 0.1)  # one std of the wells
+    assert near.any(0).float().mean() > 0.9, near.sum(1)
+    assert near[0].sum() > 25 and near[1].sum() > 25, near.sum(1)  # both modes populated (>= 10 % each)
+
+
+def test_temperature_is_trained_and_can_be_frozen():
+    from policies.grasping.ebm.training import TrainConfig, losses
+
+    torch.manual_seed(0)
+    for learn in (True, False):
+        model = GraspEnergyModel(SMALL_NET, learn_temperature=learn)
+        assert any(p is model.log_temperature for p in model.parameters())
+        opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=1e-2)
+        pts = _scene(2, 128).float()
+        rows = torch.cat([torch.randn(2, 8, 3) * 0.03, torch.randn(2, 8, 4), torch.full((2, 8, 1), 0.06)], -1)
+        batch = {"points": pts, "pos": rows, "neg": rows.flip(1) + 0.01, "pos_mask": torch.ones(2, 8, dtype=torch.bool),
+                 "neg_mask": torch.ones(2, 8, dtype=torch.bool), "sdf_points": torch.randn(2, 16, 3) * 0.05,
+                 "sdf": torch.randn(2, 16) * 0.01}
+        before = float(model.log_temperature)
+        for _ in range(3):
+            terms = losses(model, batch, TrainConfig(network=SMALL_NET, grasps_per_scene=8), torch.Generator().manual_seed(1))
+            opt.zero_grad()
+            terms["total"].backward()
+            opt.step()
+        if learn:
+            assert model.log_temperature.grad is not None and float(model.log_temperature.grad) != 0.0
+            assert float(model.log_temperature) != before
+        else:
+            assert float(model.log_temperature) == before == 0.0
+
+
+def test_checkpoint_round_trip_and_bad_files(tmp_path):
+    torch.manual_seed(0)
+    model = GraspEnergyModel(SMALL_NET)
+    from dataclasses import asdict
+
+    save_checkpoint(tmp_path / "m.pt", model, asdict(SMALL_NET), 7)
+    other = GraspEnergyModel(SMALL_NET)
+    state = load_checkpoint(tmp_path / "m.pt", other, expect_config=asdict(SMALL_NET))
+    assert state["step"] == 7
+    for a, b in zip(model.state_dict().values(), other.state_dict().values()):
+        assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="made for network"):
+        load_checkpoint(tmp_path / "m.pt", GraspEnergyModel(NetworkConfig()), expect_config=asdict(NetworkConfig()))
+    (tmp_path / "bad.pt").write_bytes(b"garbage")
+    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
+        load_checkpoint(tmp_path / "bad.pt", other)
+    torch.save({"weights": 1}, tmp_path / "foreign.pt")
+    with pytest.raises(ValueError, match="expected an ActiveGrasp EBM checkpoint"):
+        load_checkpoint(tmp_path / "foreign.pt", other)
