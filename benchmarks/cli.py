@@ -9,6 +9,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp bench world|env|map|reach     # the speed and reachability benchmarks
     activegrasp scenes                        # regenerate the fixed benchmark scene files
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
+    activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
     activegrasp objects procedural-list       # regenerate the procedural object list
 
 Modules are imported only when their subcommand runs, so ``activegrasp --help`` is instant.
@@ -35,6 +36,9 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "env": ("benchmarks.env_speed", "speed of the Gymnasium env (reset, view step, episode)"),
         "map": ("benchmarks.map_speed", "speed and quality of the Gaussian map and its Fisher"),
         "reach": ("benchmarks.reachability", "reachable candidate views, camera roll fixed vs free"),
+    },
+    "train": {
+        "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),
     },
     "objects": {
         "procedural-list": ("activegrasp_env.objects.procedural_list", "regenerate the procedural object list"),

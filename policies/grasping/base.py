@@ -21,6 +21,15 @@ class GraspPolicy(abc.ABC):
     def __call__(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> np.ndarray:
         """(max_grasps, 8) grasps, best first, NaN rows after the last real grasp."""
 
+    def predict(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(grasps (max_grasps, 8), predicted success probability of each row (max_grasps,)).
+
+        A policy without a probabilistic model gives NaN probabilities (the default); the benchmark computes
+        calibration (ECE) from the probability of the executed row.
+        """
+        grasps = np.asarray(self(views, max_grasps, seed), dtype=np.float64)
+        return grasps, np.full(len(grasps), np.nan)
+
 
 def empty_grasps(max_grasps: int) -> np.ndarray:
     """All-NaN (max_grasps, 8) array: 'no grasp' (the world classifies it as Invalid)."""

@@ -26,11 +26,15 @@ class NetworkConfig:
     channels: int = 32
     """Vector-neuron channels of the scene encoder (each a 3-vector)."""
     knn: int = 16
-    """Neighbours of each point (encoder edges) and of each anchor / SDF query (local pooling)."""
+    """Neighbours of each point in the encoder's edge layer."""
     hidden: int = 128
     """Width of the invariant MLPs (anchor PointNet, heads)."""
     noise_features: int = 16
     """Sinusoidal features of log sigma."""
+    pool_knn: int = 16
+    """Scene points pooled at each anchor or SDF query."""
+    pool_radius: float = 0.01
+    """Length scale (m) of the Gaussian weights that pool point features at an anchor or SDF query."""
 
 
 # -- Vector Neurons -------------------------------------------------------------------------------------------
@@ -91,8 +95,8 @@ class SceneEncoder(nn.Module):
         super().__init__()
         c = cfg.channels
         self.k = cfg.knn
-        self.edge = nn.Sequential(VNBlock(4, c), VNBlock(c, c))
-        self.point = nn.Sequential(VNBlock(2 * c, c), VNBlock(c, c))
+        self.edge = VNBlock(4, c)  # one nonlinearity per edge; the rest runs per point (the edges dominate the cost)
+        self.point = nn.Sequential(VNBlock(c, c), VNBlock(2 * c, c), VNBlock(c, c))
         self.frame = VNLinear(2 * c, 3)
         self.c = c
 
@@ -104,9 +108,9 @@ class SceneEncoder(nn.Module):
         xi = x[:, :, None, :].expand_as(xj)
         rel = xj - xi
         e = torch.stack([rel, xi, lj * rel, label[:, :, None, None] * xi], dim=-2)  # (B, N, k, 4, 3)
-        f = self.edge(e).mean(2)  # (B, N, C, 3)
+        f = self.point[0](self.edge(e).mean(2))  # (B, N, C, 3)
         g = f.mean(1, keepdim=True).expand_as(f)
-        f = self.point(torch.cat([f, g], dim=-2))
+        f = self.point[2](self.point[1](torch.cat([f, g], dim=-2)))
         pooled = torch.cat([f.mean(1), (label[..., None, None] * f).sum(1) / label.sum(1).clamp_min(1)[:, None, None]], dim=-2)
         Z = self.frame(pooled)  # (B, 3, 3): rows are three equivariant vectors
         return f, Z
@@ -147,8 +151,9 @@ class GraspEnergyNet(nn.Module):
         self.cfg = cfg
         c, h = cfg.channels, cfg.hidden
         self.encoder = SceneEncoder(cfg)
-        local_in = 3 * c + 3 + 1 + 1  # point invariants, offset in frame, distance, label
-        self.local = nn.Sequential(nn.Linear(local_in, h), nn.SiLU(), nn.Linear(h, h))
+        self.point_mlp = nn.Sequential(nn.Linear(3 * c + 1, h), nn.SiLU(), nn.Linear(h, h))
+        self.local = nn.Linear(h + 3 + 1 + 1, h)  # pooled point features, offset in frame, distance, label
+        self.radius = cfg.pool_radius
         self.anchor = nn.Sequential(nn.Linear(3 + 3 + h, h), nn.SiLU(), nn.Linear(h, h))
         self.noise = nn.Linear(cfg.noise_features, h)
         self.fuse = nn.Sequential(nn.SiLU(), nn.Linear(h, h), nn.SiLU(), nn.Linear(h, h))
@@ -165,16 +170,28 @@ class GraspEnergyNet(nn.Module):
         f, Z = self.encoder(x, label)
         Z = Z / Z.norm(dim=-1, keepdim=True).clamp_min(EPS)
         inv = invariant(f, Z).flatten(-2)  # (B, N, 3C)
-        return {"centre": centre, "x": x, "label": label, "Z": Z, "inv": inv}
+        h = self.point_mlp(torch.cat([inv, label[..., None]], -1))  # (B, N, hidden), once per scene
+        return {"centre": centre, "x": x, "label": label, "Z": Z, "h": h}
 
     def _local(self, scene: dict, q: torch.Tensor) -> torch.Tensor:
-        """(B, Q, hidden) features of centred query points q (B, Q, 3) from their nearest scene points."""
-        idx = knn(q, scene["x"], self.cfg.knn)
-        xj = gather(scene["x"], idx)
-        off = xj - q[:, :, None, :]
-        offz = invariant(off[..., None, :], scene["Z"])[..., 0, :]
-        feat = torch.cat([gather(scene["inv"], idx), offz, off.norm(dim=-1, keepdim=True), gather(scene["label"][..., None], idx)], -1)
-        return self.local(feat).max(2).values
+        """(B, Q, hidden) features of centred query points q (B, Q, 3): the point features of the ``pool_knn``
+        nearest scene points averaged with Gaussian weights (length scale ``pool_radius``), and where those
+        points lie (weighted offset in the scene frame, distance to the nearest, weighted label). Smooth in q
+        and linear in the point features, so cheap per query."""
+        x = scene["x"]
+        B, N = x.shape[:2]
+        idx = knn(q, x, self.cfg.pool_knn)
+        flat = (idx + N * torch.arange(B, device=idx.device)[:, None, None]).reshape(-1)
+        xj = x.reshape(B * N, 3).index_select(0, flat).view(*idx.shape, 3)
+        off = xj - q[:, :, None, :]  # (B, Q, k, 3)
+        d2 = (off * off).sum(-1)
+        w = torch.softmax(-d2 / (2 * self.radius ** 2), -1)  # (B, Q, k)
+        hj = scene["h"].reshape(B * N, -1).index_select(0, flat).view(*idx.shape, -1)
+        pooled = (w[..., None, :] @ hj)[..., 0, :]
+        offz = invariant((w[..., None, :] @ off)[..., 0, :][..., None, :], scene["Z"])[..., 0, :] / self.radius
+        dist = d2.min(-1).values.clamp_min(1e-12).sqrt()[..., None] / self.radius
+        lab = (w * scene["label"].reshape(-1).index_select(0, flat).view(idx.shape)).sum(-1, keepdim=True)
+        return self.local(torch.cat([pooled, offz, dist, lab], -1))
 
     # -- grasps -----------------------------------------------------------------------------------------------
     def logits(self, scene: dict, T: torch.Tensor, width: torch.Tensor, sigma: torch.Tensor) -> torch.Tensor:
@@ -185,7 +202,7 @@ class GraspEnergyNet(nn.Module):
         a = (T[:, :, None, :3, :3] @ A[..., None])[..., 0] + T[:, :, None, :3, 3] - scene["centre"][:, None, None]
         loc = self._local(scene, a.reshape(B, G * K, 3)).view(B, G, K, -1)
         az = invariant(a[..., None, :], scene["Z"])[..., 0, :]
-        emb = torch.cat([az, A, loc], -1)
+        emb = torch.cat([az / 0.1, A / 0.1, loc], -1)
         sig = torch.as_tensor(sigma, dtype=T.dtype, device=T.device).expand(B, G)
         h = self.anchor(emb) + self.noise(noise_embedding(sig, self.cfg.noise_features))[:, :, None]
         h = self.fuse(h).max(2).values  # PointNet over the anchors

@@ -1,0 +1,112 @@
+"""The ``ebm`` grasp policy: views (or the model's input points) in, grasps sampled by annealed Langevin
+dynamics on E_S, ranked by p_S, the env's grasp action out with p_S alongside."""
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import fields
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+import torch
+
+from activegrasp_env.point_sets import model_input_points
+from activegrasp_env.types import RGBDView
+
+from ..base import GraspPolicy, empty_grasps
+from . import se3
+from .checkpoint import read_checkpoint
+from .model import GraspEnergyModel
+from .network import NetworkConfig
+from .sampler import SamplerConfig, initial_grasps, langevin
+
+ASSETS = Path(__file__).resolve().parents[3] / "assets" / "models"
+DEFAULT_CHECKPOINT = ASSETS / "ebm.pt"
+"""The shipped checkpoint (see ``assets/models/MODEL_CARD.md``)."""
+
+
+def load_model(path: str | os.PathLike = DEFAULT_CHECKPOINT) -> GraspEnergyModel:
+    """A model with the checkpoint's network config and weights (``weights_only=True``), in eval mode."""
+    state = read_checkpoint(path)
+    names = {f.name for f in fields(NetworkConfig)}
+    cfg_dict = dict(state["network_config"])
+    unknown = set(cfg_dict) - names
+    if unknown:
+        raise ValueError(f"{path}: unknown network settings {sorted(unknown)}; this version knows {sorted(names)}")
+    meta = state.get("meta", {}) if isinstance(state.get("meta"), dict) else {}
+    train = meta.get("train", {}) if isinstance(meta.get("train"), dict) else {}
+    model = GraspEnergyModel(NetworkConfig(**cfg_dict), learn_temperature=bool(train.get("learn_temperature", True)),
+                             dual=bool(train.get("dual", True)))
+    try:
+        model.load_state_dict(state["model"])
+    except RuntimeError as e:
+        raise ValueError(f"{path}: weights do not fit the network {cfg_dict} ({e})") from e
+    return model.eval()
+
+
+class EBMGraspPolicy(GraspPolicy):
+    """Grasps sampled from the calibrated energy model and ranked by their predicted success probability."""
+
+    name = "ebm"
+
+    def __init__(self, checkpoint: str | os.PathLike | GraspEnergyModel = DEFAULT_CHECKPOINT,
+                 sampler: SamplerConfig | None = None, threads: int | None = None):
+        self.model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
+        self.sampler = sampler or SamplerConfig()
+        self.threads = threads
+        self.last_timings: dict = {}
+
+    def __call__(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> np.ndarray:
+        return self.predict(views, max_grasps, seed)[0]
+
+    def predict(self, views: Sequence[RGBDView], max_grasps: int = 16, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(max_grasps, 8) grasps ranked by p_S and their p_S (NaN-padded when the target is not seen)."""
+        if isinstance(views, RGBDView):
+            views = [views]
+        if not views:
+            return empty_grasps(max_grasps), np.full(max_grasps, np.nan)
+        tgt = np.concatenate([v.points_world(np.asarray(v.target_mask, bool)) for v in views])
+        bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
+        if len(tgt) == 0:
+            return empty_grasps(max_grasps), np.full(max_grasps, np.nan)
+        return self.from_points(model_input_points(tgt, bg), max_grasps, seed)
+
+    @torch.no_grad()
+    def score(self, points: np.ndarray, grasps: np.ndarray) -> np.ndarray:
+        """p_S (G,) of grasp rows (G, 8) in a scene of model input points (1024, 4), at the smallest noise level."""
+        from .losses import sigma_of
+
+        pts = torch.as_tensor(np.asarray(points, np.float32))[None]
+        T, w = se3.rows_to_poses(torch.as_tensor(np.asarray(grasps, np.float32))[None])
+        scene = self.model.encode(pts)
+        return self.model.probabilities(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].numpy()
+
+    def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4)."""
+        from .losses import sigma_of
+
+        old = torch.get_num_threads()
+        if self.threads:
+            torch.set_num_threads(self.threads)
+        try:
+            t0 = time.perf_counter()
+            gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
+            pts = torch.as_tensor(np.asarray(points, np.float32))[None]
+            scene = self.model.encode(pts)
+            T = initial_grasps(pts, self.sampler.num_grasps, self.sampler, gen)
+            t1 = time.perf_counter()
+            T = langevin(self.model, scene, T, self.sampler, gen)
+            t2 = time.perf_counter()
+            with torch.no_grad():
+                w = torch.full(T.shape[:2], self.sampler.width)
+                p = self.model.probabilities(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0]
+                rows = se3.poses_to_rows(T[0], w[0])
+            order = torch.argsort(p, descending=True, stable=True)[:max_grasps]
+            out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
+            out[: len(order)] = rows[order].double().numpy()
+            prob[: len(order)] = p[order].double().numpy()
+            self.last_timings = {"encode_s": t1 - t0, "langevin_s": t2 - t1, "rank_s": time.perf_counter() - t2}
+            return out, prob
+        finally:
+            torch.set_num_threads(old)
