@@ -15,7 +15,7 @@ import torch
 from torch.utils.data import Dataset
 
 SPLITS = ("train", "val", "test", "all")
-_PER_SCENE = ("points", "sdf_points", "sdf", "scene_index", "target_name")
+_PER_SCENE = ("points", "sdf_points", "sdf", "scene_index", "target_name", "scene_json")
 _PER_GRASP = ("grasps", "success", "outcome", "reason", "source")
 
 
@@ -33,7 +33,7 @@ class GraspDataset(Dataset):
 
     Item keys: ``points`` (1024, 4) float32 ``[x y z l]``; ``grasps`` (G, 8) float32; ``success`` (G,) bool;
     ``outcome``, ``reason``, ``source`` (G,) int64 codes (names in the manifest); ``sdf_points`` (S, 3) and
-    ``sdf`` (S,) float32; ``scene_index`` and ``target_name``. ``G`` varies by scene: batch with
+    ``sdf`` (S,) float32; ``scene_index``, ``target_name`` and ``scene_json`` (the scene, to rebuild it in a world). ``G`` varies by scene: batch with
     :func:`collate_scenes` or sample a fixed number of grasps per scene in the training loop.
     """
 
@@ -70,6 +70,7 @@ class GraspDataset(Dataset):
         out = {key: torch.from_numpy(np.ascontiguousarray(a[key][i])) for key in ("points", "sdf_points", "sdf")}
         out["scene_index"] = int(a["scene_index"][i])
         out["target_name"] = str(a["target_name"][i])
+        out["scene_json"] = str(a["scene_json"][i])
         out["grasps"] = torch.from_numpy(a["grasps"][lo:hi].copy())
         out["success"] = torch.from_numpy(a["success"][lo:hi].copy())
         for key in ("outcome", "reason", "source"):
@@ -90,6 +91,6 @@ class GraspDataset(Dataset):
 def collate_scenes(items: list[dict]) -> dict:
     """Stack the fixed-size per-scene tensors; keep the per-grasp tensors as lists (their lengths differ)."""
     out = {key: torch.stack([it[key] for it in items]) for key in ("points", "sdf_points", "sdf")}
-    for key in ("grasps", "success", "outcome", "reason", "source", "target_name", "scene_index"):
+    for key in ("grasps", "success", "outcome", "reason", "source", "target_name", "scene_index", "scene_json"):
         out[key] = [it[key] for it in items]
     return out

@@ -1,0 +1,145 @@
+"""Evaluation of grasp energy models on the held-out YCB test split (``python -m benchmarks.ebm_eval``).
+
+For each checkpoint (the shipped model and any ablation runs given with ``--models``) it prints a table laid
+out like the paper's Tab. 3:
+
+* **AP** of p_S over the split's labelled grasps (success vs not), and **ECE** (15 equal-width bins, each
+  bin's mean confidence against its accuracy, weighted by the bin's share of grasps);
+* **accuracy / recall distances** between Langevin samples and the scene's labelled successful grasps:
+  accuracy = for each of the ``--top`` best samples the distance to the nearest ground-truth success,
+  recall = for each ground-truth success the distance to the nearest sample; translation (cm) and rotation
+  (degrees, the parallel-jaw symmetry about the approach folded in), medians over scenes;
+* **ECE(Bullet)** and **SR**: the ranked samples of each held-out scene are executed by the Franka arm in
+  the simulator; the p_S of the executed row against its outcome.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def ece(conf: np.ndarray, correct: np.ndarray, bins: int = 15) -> float:
+    """Expected calibration error: sum over equal-width bins of (share of samples) * |mean confidence - accuracy|."""
+    conf = np.asarray(conf, dtype=np.float64)
+    correct = np.asarray(correct, dtype=np.float64)
+    if len(conf) == 0:
+        return float("nan")
+    idx = np.minimum((conf * bins).astype(int), bins - 1)
+    total = 0.0
+    for b in range(bins):
+        m = idx == b
+        if m.any():
+            total += m.mean() * abs(conf[m].mean() - correct[m].mean())
+    return float(total)
+
+
+def average_precision(scores: np.ndarray, positive: np.ndarray) -> float:
+    """AP by ranking (ties in the given order)."""
+    order = np.argsort(-np.asarray(scores), kind="stable")
+    pos = np.asarray(positive, dtype=np.float64)[order]
+    if pos.sum() == 0:
+        return float("nan")
+    prec = np.cumsum(pos) / np.arange(1, len(pos) + 1)
+    return float((prec * pos).sum() / pos.sum())
+
+
+def grasp_distances(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(translation (m), rotation (rad)) distance matrices between grasp rows a (n, 8) and b (m, 8), each
+    grasp compared with the other's nearer of its two symmetric versions (turned 180 deg about the approach)."""
+    from scipy.spatial.transform import Rotation
+
+    t = np.linalg.norm(a[:, None, :3] - b[None, :, :3], axis=-1)
+    Ra = Rotation.from_quat(a[:, 3:7]).as_matrix()
+    Rb = Rotation.from_quat(b[:, 3:7]).as_matrix()
+    flip = np.diag([-1.0, -1.0, 1.0])
+    ang = []
+    for Rb_ in (Rb, Rb @ flip):
+        tr = np.einsum("nij,mij->nm", Ra, Rb_)
+        ang.append(np.arccos(np.clip((tr - 1) / 2, -1.0, 1.0)))
+    return t, np.minimum(*ang)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from policies.grasping.dataset import GraspDataset
+    from policies.grasping.ebm.policy import DEFAULT_CHECKPOINT, EBMGraspPolicy, load_model
+    from policies.grasping.ebm.sampler import SamplerConfig
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default="data/grasps/ycb_test", help="a YCB test-split dataset")
+    ap.add_argument("--models", nargs="*", default=[str(DEFAULT_CHECKPOINT)], help="checkpoints (name=path or path)")
+    ap.add_argument("--scenes", type=int, default=50, help="test scenes used (first N)")
+    ap.add_argument("--bullet-scenes", type=int, default=30, help="scenes executed in the simulator for ECE(Bullet)")
+    ap.add_argument("--top", type=int, default=16)
+    ap.add_argument("--out", default=None, help="write the table as JSON here too")
+    args = ap.parse_args(argv)
+    ds = GraspDataset(args.data, "test")
+    n = min(args.scenes, len(ds))
+    rows = []
+    for spec in args.models:
+        name, _, path = spec.rpartition("=")
+        name = name or Path(path).parent.name or Path(path).stem
+        policy = EBMGraspPolicy(load_model(path), SamplerConfig())
+        t0 = time.perf_counter()
+        scores, labels, acc_t, acc_r, rec_t, rec_r = [], [], [], [], [], []
+        for i in range(n):
+            it = ds[i]
+            pts, g, succ = it["points"].numpy(), it["grasps"].numpy(), it["success"].numpy()
+            scores.append(policy.score(pts, g))
+            labels.append(succ)
+            if succ.any():
+                sampled, _ = policy.from_points(pts, args.top, seed=i)
+                sampled = sampled[np.isfinite(sampled[:, 0])]
+                t, r = grasp_distances(sampled, g[succ].astype(np.float64))
+                acc_t.append(np.median(t.min(1)))
+                acc_r.append(np.median(r.min(1)))
+                rec_t.append(np.median(t.min(0)))
+                rec_r.append(np.median(r.min(0)))
+        s, y = np.concatenate(scores), np.concatenate(labels)
+        row = {"model": name, "AP": average_precision(s, y), "ECE": ece(s, y),
+               "acc_t_cm": 100 * float(np.median(acc_t)), "acc_r_deg": float(np.degrees(np.median(acc_r))),
+               "rec_t_cm": 100 * float(np.median(rec_t)), "rec_r_deg": float(np.degrees(np.median(rec_r))),
+               "grasps": int(len(s)), "scenes": n}
+        row.update(_bullet(policy, ds, args.bullet_scenes, args.top))
+        row["seconds"] = round(time.perf_counter() - t0, 1)
+        rows.append(row)
+        print(json.dumps(row))
+    print("\n| model | AP | ECE | acc. t (cm) | acc. r (deg) | rec. t (cm) | rec. r (deg) | ECE(Bullet) | SR (Bullet) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['model']} | {r['AP']:.3f} | {r['ECE']:.3f} | {r['acc_t_cm']:.2f} | {r['acc_r_deg']:.1f} | "
+              f"{r['rec_t_cm']:.2f} | {r['rec_r_deg']:.1f} | {r['ece_bullet']:.3f} | {r['sr_bullet']:.2f} ({r['trials']}) |")
+    if args.out:
+        Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+def _bullet(policy, ds, n: int, top: int) -> dict:
+    """ECE(Bullet): execute the ranked samples of ``n`` test scenes with the arm; p_S of the executed row vs outcome."""
+    from activegrasp_env.config import WorldConfig
+    from activegrasp_env.scene import Scene
+    from activegrasp_env.world import World
+
+    world = World(WorldConfig(object_set="ycb", gripper="arm"))
+    conf, executed_ok, success = [], [], []
+    try:
+        for i in range(min(n, len(ds))):
+            it = ds[i]
+            rows, p = policy.from_points(it["points"].numpy(), top, seed=1000 + i)
+            world.load_scene(Scene.from_dict(json.loads(it["scene_json"])))
+            r = world.execute_grasps(rows)
+            success.append(r.outcome.name == "SUCCESS")
+            if r.executed_index is not None:  # every row rejected by the planner: Invalid, no confidence to judge
+                conf.append(p[r.executed_index])
+                executed_ok.append(success[-1])
+    finally:
+        world.close()
+    return {"ece_bullet": ece(np.array(conf), np.array(executed_ok)) if conf else float("nan"),
+            "sr_bullet": float(np.mean(success)) if success else float("nan"), "trials": len(success)}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
