@@ -53,7 +53,7 @@ def test_names(prims):
     assert len(names) == 40 * len(KINDS) == 400 and names == sorted(names) and len(set(names)) == 400
     assert all(re.fullmatch(r"primitives/[a-z]+_\d\d", n) for n in names)
     assert {n.split("/")[1].rsplit("_", 1)[0] for n in names} == set(KINDS)
-    assert prims.root == Path(prims.root.parents[1]) / "primitives" / cache_key(0, 12)
+    assert prims.root == Path(prims.root.parents[1]) / "primitives" / cache_key(0, 40)
 
 
 def test_sizes_and_masses(prims):
@@ -62,7 +62,7 @@ def test_sizes_and_masses(prims):
         ext = np.array([m["extents"] for m in metas])
         assert ext.min(axis=1).min() >= 0.015 and ext.min(axis=1).max() <= 0.091, kind  # a graspable side
         assert ext.max() <= 0.2 + 1e-6, kind
-        assert (ext.min(axis=1) > 0.075).sum() <= 4, kind  # a few too wide: negatives
+        assert (ext.min(axis=1) > 0.075).sum() <= len(metas) // 4, kind  # a few too wide (at most a quarter): negatives
         density = SHELL_DENSITY if kind in SHELL_KINDS else SOLID_DENSITY
         for m in metas:
             assert MASS_RANGE[0] <= m["mass"] <= MASS_RANGE[1]
