@@ -205,3 +205,31 @@ def test_checkpoint_round_trip_and_bad_files(tmp_path):
     torch.save({"weights": 1}, tmp_path / "foreign.pt")
     with pytest.raises(ValueError, match="expected an ActiveGrasp EBM checkpoint"):
         load_checkpoint(tmp_path / "foreign.pt", other)
+
+
+def test_ebm_policy_ranks_by_success_probability():
+    from activegrasp_env.point_sets import model_input_points
+    from policies.grasping.ebm.policy import EBMGraspPolicy
+
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    tgt = rng.normal(size=(300, 3)) * 0.02 + [0.5, 0.0, 0.05]
+    bg = np.c_[rng.uniform(0.35, 0.65, size=(600, 2)), np.zeros(600)]
+    pts = model_input_points(tgt, bg)
+    policy = EBMGraspPolicy(GraspEnergyModel(SMALL_NET).eval(), SamplerConfig(num_grasps=32, levels=3, steps_per_level=1, refine_steps=1))
+    rows, p = policy.from_points(pts, 8, seed=0)
+    assert rows.shape == (8, 8) and p.shape == (8,)
+    assert np.all(np.isfinite(rows)) and np.all(np.diff(p) <= 1e-12)  # best first
+    assert np.allclose(np.linalg.norm(rows[:, 3:7], axis=1), 1.0, atol=1e-5)
+    assert np.allclose(policy.score(pts, rows), p, atol=1e-5)  # the rank score is the model's p_S
+    again, p2 = policy.from_points(pts, 8, seed=0)
+    assert np.array_equal(rows, again) and np.array_equal(p, p2)  # seeded
+    empty, pe = policy.predict([], 8)
+    assert np.isnan(empty).all() and np.isnan(pe).all()
+
+
+def test_geometric_policy_has_no_probability():
+    from policies.grasping.antipodal import AntipodalGraspPolicy
+
+    rows, p = AntipodalGraspPolicy().predict([], 4)
+    assert rows.shape == (4, 8) and p.shape == (4,) and np.isnan(p).all()
