@@ -21,30 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-
-def ece(conf: np.ndarray, correct: np.ndarray, bins: int = 15) -> float:
-    """Expected calibration error: sum over equal-width bins of (share of samples) * |mean confidence - accuracy|."""
-    conf = np.asarray(conf, dtype=np.float64)
-    correct = np.asarray(correct, dtype=np.float64)
-    if len(conf) == 0:
-        return float("nan")
-    idx = np.minimum((conf * bins).astype(int), bins - 1)
-    total = 0.0
-    for b in range(bins):
-        m = idx == b
-        if m.any():
-            total += m.mean() * abs(conf[m].mean() - correct[m].mean())
-    return float(total)
-
-
-def average_precision(scores: np.ndarray, positive: np.ndarray) -> float:
-    """AP by ranking (ties in the given order)."""
-    order = np.argsort(-np.asarray(scores), kind="stable")
-    pos = np.asarray(positive, dtype=np.float64)[order]
-    if pos.sum() == 0:
-        return float("nan")
-    prec = np.cumsum(pos) / np.arange(1, len(pos) + 1)
-    return float((prec * pos).sum() / pos.sum())
+from policies.grasping.ebm.calibration import average_precision, ece
 
 
 def grasp_distances(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
