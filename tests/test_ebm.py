@@ -173,7 +173,7 @@ def test_temperature_is_trained_and_can_be_frozen():
         batch = {"points": pts, "pos": rows, "neg": rows.flip(1) + 0.01, "pos_mask": torch.ones(2, 8, dtype=torch.bool),
                  "neg_mask": torch.ones(2, 8, dtype=torch.bool), "sdf_points": torch.randn(2, 16, 3) * 0.05,
                  "sdf": torch.randn(2, 16) * 0.01}
-        before = float(model.log_temperature)
+        before = float(model.log_temperature.detach())
         for _ in range(3):
             terms = losses(model, batch, TrainConfig(network=SMALL_NET, grasps_per_scene=8), torch.Generator().manual_seed(1))
             opt.zero_grad()
@@ -181,9 +181,9 @@ def test_temperature_is_trained_and_can_be_frozen():
             opt.step()
         if learn:
             assert model.log_temperature.grad is not None and float(model.log_temperature.grad) != 0.0
-            assert float(model.log_temperature) != before
+            assert float(model.log_temperature.detach()) != before
         else:
-            assert float(model.log_temperature) == before == 0.0
+            assert float(model.log_temperature.detach()) == before == 0.0
 
 
 def test_checkpoint_round_trip_and_bad_files(tmp_path):
@@ -233,3 +233,46 @@ def test_geometric_policy_has_no_probability():
 
     rows, p = AntipodalGraspPolicy().predict([], 4)
     assert rows.shape == (4, 8) and p.shape == (4,) and np.isnan(p).all()
+
+
+def _tiny_dataset(root):
+    """Two synthetic scenes written in the real shard format (the training loop's input)."""
+    import json
+
+    from activegrasp_env.grasp_data.scene_record import MAX_VIEWS, SceneRecord
+    from activegrasp_env.grasp_data.shards import pack, write_shard
+
+    rng = np.random.default_rng(0)
+    recs = []
+    for i in range(2):
+        pts = np.zeros((1024, 4), np.float32)
+        pts[:, :3] = rng.normal(size=(1024, 3)) * 0.03 + [0.5, 0.0, 0.05]
+        pts[:512, 3] = 1.0
+        g = np.zeros((12, 8), np.float32)
+        g[:, :3] = rng.normal(size=(12, 3)) * 0.02 + [0.5, 0.0, 0.05]
+        g[:, 3:7] = rng.normal(size=(12, 4))
+        g[:, 3:7] /= np.linalg.norm(g[:, 3:7], axis=1, keepdims=True)
+        g[:, 7] = 0.06
+        recs.append(SceneRecord(i, "{}", "procedural/000", pts, np.full((MAX_VIEWS, 4, 4), np.nan, np.float32), 1, g,
+                                np.arange(12) % 3 == 0, np.zeros(12, np.int8), np.zeros(12, np.int8), np.zeros(12, np.int8),
+                                rng.normal(size=(64, 3)).astype(np.float32) * 0.03, rng.normal(size=64).astype(np.float32) * 0.01))
+    write_shard(root / "shard_00000.npz", pack(recs, 0))
+    (root / "manifest.json").write_text(json.dumps({"split": {"test": False, "val_objects": []}, "object_set": "training",
+                                                     "shards": {"shard_00000.npz": {}}}))
+    return root
+
+
+def test_training_resumes_exactly(tmp_path):
+    from policies.grasping.ebm.training import TrainConfig, train
+
+    data = _tiny_dataset(tmp_path)
+    cfg = TrainConfig(network=SMALL_NET, scenes_per_step=2, grasps_per_scene=4, sdf_points=16, checkpoint_every=1, log_every=1)
+    straight = train(data, tmp_path / "straight", cfg, steps=3, progress=False)
+    train(data, tmp_path / "resumed", cfg, steps=2, progress=False)
+    resumed = train(data, tmp_path / "resumed", cfg, steps=3, progress=False)  # picks up at step 2
+    a, b = (torch.load(p, weights_only=True) for p in (straight, resumed))
+    assert a["step"] == b["step"] == 3
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    rows = (tmp_path / "resumed" / "log.csv").read_text().strip().splitlines()
+    assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3"]

@@ -193,9 +193,9 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
             step += 1
             bar.update(1)
             if step % cfg.log_every == 0:
-                row = [step, round(time.perf_counter() - t0, 1)] + [float(terms.get(k, torch.tensor(float("nan")))) for k in
+                row = [step, round(time.perf_counter() - t0, 1)] + [float(terms.get(k, torch.tensor(float("nan"))).detach()) for k in
                                                                     ("total", "dsm_pos", "dsm_neg", "ap", "ap_s", "ap_f", "sdf")]
-                row.append(float(model.temperature))
+                row.append(float(model.temperature.detach()))
                 writer.writerow(row)
                 log.flush()
                 bar.set_postfix(loss=f"{row[2]:.3f}", ap_s=f"{row[6]:.3f}", T=f"{row[-1]:.3f}")
