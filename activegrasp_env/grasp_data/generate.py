@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .candidates import CandidateConfig
-from .labelling import REASONS, LabelConfig
+from .labelling import OUTCOMES, REASONS, LabelConfig
 from .scene_record import SOURCES, DataConfig, make_scene_record
 from .shards import pack, read_shard, shard_name, shard_ok, write_shard
 
@@ -116,7 +116,7 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
             todo.append((j, first, n))
     manifest = {"settings": want, "package_version": __version__, "object_set": cfg.object_set, "objects": names,
                 "split": split, "scenes": scenes, "reasons": list(REASONS), "sources": list(SOURCES),
-                "outcomes": ["success", "drop", "fail", "invalid"], "shards": {}}
+                "outcomes": list(OUTCOMES), "shards": {}}
     _write_manifest(mpath, manifest, done)
     bar = tqdm(total=scenes, initial=sum(c["scenes"] for c in done.values()), desc="scenes", unit="scene",
                disable=not progress, dynamic_ncols=True)
