@@ -1,0 +1,184 @@
+"""Grasp policies side by side in the YCB env, on the same trials (``python -m benchmarks.grasp_compare``).
+
+Each trial is a reset of ``ActiveGrasp-YCB-v0`` (the 2 fixed initial views, no active view) followed by one
+grasp action; every policy gets the same trial (same scene, same seed, same views) and the env executes its
+ranked rows with the Franka arm. Two settings:
+
+* **isolated**: one YCB object alone on the table (each object of the set in turn, a seeded yaw);
+* **clutter**: the env's seeded 10-object YCB scenes.
+
+It prints, per setting and policy, Success / Drop / Fail / Invalid, SR with its 95 % Wilson interval, the
+trials where one policy succeeds and the other does not, and, for policies with probabilities (``ebm``),
+**ECE(Bullet)**: the predicted p_S of each executed row against its outcome (15 equal-width bins; Invalid
+trials, where no row was executed, have no confidence to judge). ``--out`` writes every trial as JSONL.
+
+    python -m benchmarks.grasp_compare --isolated 30 --clutter 40 --policies ebm antipodal
+    python -m benchmarks.grasp_compare --policies ebm=assets/models/ebm.pt ebm-T1=runs/ablate_T/checkpoint.pt
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+OUTCOMES = ("success", "drop", "fail", "invalid")
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion k / n."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    d = 1 + z * z / n
+    c = (p + z * z / (2 * n)) / d
+    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return c - h, c + h
+
+
+def make_policy(spec: str):
+    """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint)."""
+    from policies.grasping.antipodal import AntipodalGraspPolicy
+    from policies.grasping.ebm.policy import EBMGraspPolicy
+
+    name, _, path = spec.partition("=")
+    if path:
+        return name, EBMGraspPolicy(path)
+    if name == "antipodal":
+        return name, AntipodalGraspPolicy()
+    if name == "ebm":
+        return name, EBMGraspPolicy()
+    raise ValueError(f"unknown policy {spec!r}: use 'antipodal', 'ebm' or NAME=CHECKPOINT.pt")
+
+
+def trials(setting: str, n: int, seed: int, names: list[str]):
+    """(trial id, reset options builder) for a setting; isolated trials cycle through the object names."""
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        if setting == "isolated":
+            name, yaw = names[i % len(names)], float(rng.uniform(-np.pi, np.pi))
+            yield f"{name}@{yaw:+.2f}", seed + i, (lambda env, name=name, yaw=yaw: {"scene": env.unwrapped.world.single_object_scene(name, yaw=yaw)})
+        else:
+            yield f"seed{seed + i}", seed + i, (lambda env: {})
+
+
+def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int, out: Path | None) -> list[dict]:
+    import gymnasium as gym
+
+    import activegrasp_env  # noqa: F401
+    from activegrasp_env.observation import views_from_observation
+    from tqdm import tqdm
+
+    records = []
+    fh = out.open("w") if out else None
+    try:
+        for setting, n in settings.items():
+            if n <= 0:
+                continue
+            env = gym.make("ActiveGrasp-YCB-v0", num_objects=1 if setting == "isolated" else 10, view_budget=0)
+            names = sorted(env.unwrapped.world.objects.names())
+            bar = tqdm(total=n * len(policies), desc=setting, unit="trial")
+            tally: dict[str, list[int]] = {}
+            try:
+                for trial, s, options in trials(setting, n, seed, names):
+                    scene = None
+                    for pname, policy in policies:
+                        t0 = time.perf_counter()
+                        if scene is None:
+                            obs, info = env.reset(seed=s, options=options(env))
+                            scene = info["scene"]
+                        else:  # the same trial again, from the same scene dict
+                            obs, info = env.reset(seed=s, options={"scene": scene})
+                        views = views_from_observation(obs)
+                        t1 = time.perf_counter()
+                        rows, p = policy.predict(views, max_grasps=env.unwrapped.max_grasps, seed=s)
+                        t2 = time.perf_counter()
+                        _, _, _, _, end = env.step((1, rows))
+                        k = end["executed_index"]
+                        rec = {"setting": setting, "trial": trial, "seed": s, "target": info["target_name"], "policy": pname,
+                               "outcome": end["outcome"], "reason": end["outcome_reason"], "executed_index": k,
+                               "p_success": None if k < 0 or not np.isfinite(p[k]) else float(p[k]),
+                               "decision_s": round(t2 - t1, 3), "trial_s": round(time.perf_counter() - t0, 3)}
+                        records.append(rec)
+                        if fh:
+                            fh.write(json.dumps(rec) + "\n")
+                            fh.flush()
+                        bar.update(1)
+                        tally.setdefault(pname, [0, 0])
+                        tally[pname][0] += rec["outcome"] == "success"
+                        tally[pname][1] += 1
+                        bar.set_postfix_str(" ".join(f"{q} {k}/{m}" for q, (k, m) in tally.items()))
+            finally:
+                bar.close()
+                env.close()
+    finally:
+        if fh:
+            fh.close()
+    return records
+
+
+def report(records: list[dict]) -> str:
+    """The Markdown tables of a list of trial records."""
+    from policies.grasping.ebm.calibration import ece
+
+    lines = []
+    for setting in dict.fromkeys(r["setting"] for r in records):
+        rs = [r for r in records if r["setting"] == setting]
+        pols = list(dict.fromkeys(r["policy"] for r in rs))
+        n_trials = len({r["trial"] for r in rs})
+        lines += [f"**{setting}** ({n_trials} trials)", "",
+                  "| policy | Success | Drop | Fail | Invalid | SR (95 % CI) | ECE(Bullet) | mean p_S executed | decision s (median) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for q in pols:
+            mine = [r for r in rs if r["policy"] == q]
+            c = {o: sum(r["outcome"] == o for r in mine) for o in OUTCOMES}
+            lo, hi = wilson(c["success"], len(mine))
+            conf = [(r["p_success"], r["outcome"] == "success") for r in mine if r["p_success"] is not None]
+            e = f"{ece(np.array([a for a, _ in conf]), np.array([b for _, b in conf])):.3f} ({len(conf)})" if conf else "-"
+            mp = f"{np.mean([a for a, _ in conf]):.2f}" if conf else "-"
+            lines.append(f"| {q} | {c['success']} | {c['drop']} | {c['fail']} | {c['invalid']} | "
+                         f"{c['success'] / len(mine):.2f} ({lo:.2f}-{hi:.2f}) | {e} | {mp} | {np.median([r['decision_s'] for r in mine]):.2f} |")
+        if len(pols) >= 2:
+            ok = {(r["policy"], r["trial"]): r["outcome"] == "success" for r in rs}
+            lines.append("")
+            for i, a in enumerate(pols):
+                for b in pols[i + 1:]:
+                    both = [t for t in dict.fromkeys(r["trial"] for r in rs) if (a, t) in ok and (b, t) in ok]
+                    only_a = sum(ok[(a, t)] and not ok[(b, t)] for t in both)
+                    only_b = sum(ok[(b, t)] and not ok[(a, t)] for t in both)
+                    lines.append(f"- {a} vs {b} on the same {len(both)} trials: only {a} succeeds on {only_a}, only {b} on {only_b}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--policies", nargs="+", default=["ebm", "antipodal"], help="antipodal, ebm, or NAME=CHECKPOINT")
+    ap.add_argument("--isolated", type=int, default=30, help="isolated-object trials (cycling through the 30 objects)")
+    ap.add_argument("--clutter", type=int, default=30, help="10-object clutter trials")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    ap.add_argument("--out", default=None, help="JSONL file of every trial")
+    ap.add_argument("--from-jsonl", default=None, help="only print the tables of an earlier --out file")
+    a = ap.parse_args(argv)
+    if a.from_jsonl:
+        print(report([json.loads(x) for x in Path(a.from_jsonl).read_text().splitlines() if x.strip()]))
+        return 0
+    import torch
+
+    torch.set_num_threads(a.threads)
+    t0 = time.perf_counter()
+    out = Path(a.out) if a.out else None
+    if out:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    recs = run({"isolated": a.isolated, "clutter": a.clutter}, [make_policy(s) for s in a.policies], a.seed, out)
+    print(report(recs))
+    print(f"wall time {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

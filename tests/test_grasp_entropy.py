@@ -1,0 +1,75 @@
+"""The grasp-entropy gradient of the ActiveGrasp information gain, checked against finite differences on a
+toy model whose grasp distribution p(g | w) is exact (and the paper's printed sign shown to fail)."""
+from __future__ import annotations
+
+import math
+
+import torch
+
+from policies.views.grasp_entropy import bernoulli_entropy, entropy_gradient_objective
+
+GRID = torch.linspace(-8.0, 8.0, 40001, dtype=torch.float64)
+
+
+def _toy(g: torch.Tensor, w: torch.Tensor):
+    """Energy E(g, w) = (g - w0)^2 / (2 s^2), s = exp(w1) (so Z depends on w), and h(p_S(g, w)) with
+    p_S = sigmoid(2 g - 1.5 w0 + 0.3) (h depends on w directly as well as through the samples)."""
+    s = torch.exp(w[1])
+    energy = (g - w[0]) ** 2 / (2 * s ** 2)
+    h = bernoulli_entropy(torch.sigmoid(2.0 * g - 1.5 * w[0] + 0.3))
+    return h, energy
+
+
+def _eta(w: torch.Tensor) -> float:
+    """eta(w) = E_{p(g|w)}[h] by quadrature on a fixed grid (p normalised numerically)."""
+    h, energy = _toy(GRID, w)
+    p = torch.exp(-energy)
+    return float((p * h).sum() / p.sum())
+
+
+def _fd(w0: torch.Tensor, eps: float = 1e-5) -> torch.Tensor:
+    out = torch.zeros(2, dtype=torch.float64)
+    for j in range(2):
+        e = torch.zeros(2, dtype=torch.float64)
+        e[j] = eps
+        out[j] = (_eta(w0 + e) - _eta(w0 - e)) / (2 * eps)
+    return out
+
+
+def _estimate(w0: torch.Tensor, g: torch.Tensor, weights=None, paper_sign=False) -> torch.Tensor:
+    w = w0.clone().requires_grad_(True)
+    h, energy = _toy(g, w)
+    (grad,) = torch.autograd.grad(entropy_gradient_objective(h, energy, weights, paper_sign), w)
+    return grad
+
+
+def test_estimator_equals_finite_differences_with_exact_expectations():
+    w0 = torch.tensor([0.4, -0.3], dtype=torch.float64)
+    with torch.no_grad():
+        _, energy = _toy(GRID, w0)
+    weights = torch.exp(-energy)  # the exact p(g | w0) on the grid
+    est = _estimate(w0, GRID, weights)
+    fd = _fd(w0)
+    assert torch.allclose(est, fd, rtol=1e-5, atol=1e-8), (est, fd)
+    wrong = _estimate(w0, GRID, weights, paper_sign=True)
+    assert (wrong - fd).abs().max() > 0.1 * fd.abs().max(), (wrong, fd)  # the printed sign is not the gradient
+
+
+def test_estimator_from_samples_converges():
+    w0 = torch.tensor([-0.2, 0.1], dtype=torch.float64)
+    gen = torch.Generator().manual_seed(0)
+    g = w0[0] + torch.exp(w0[1]) * torch.randn(400_000, generator=gen, dtype=torch.float64)
+    est, fd = _estimate(w0, g), _fd(w0)
+    assert torch.allclose(est, fd, rtol=0.03, atol=2e-3), (est, fd)
+
+
+def test_entropy_and_shape_checks():
+    p = torch.tensor([0.0, 0.5, 1.0], dtype=torch.float64)
+    h = bernoulli_entropy(p)
+    assert torch.isfinite(h).all() and abs(float(h[1]) - math.log(2.0)) < 1e-12
+    try:
+        entropy_gradient_objective(torch.zeros(3), torch.zeros(4))
+    except ValueError as e:
+        assert "one shape" in str(e)
+    else:
+        raise AssertionError("shape mismatch accepted")
