@@ -1,0 +1,118 @@
+"""The ActiveGrasp information gain of candidate views (paper Sec. 3.2, Eq. 8-10), from a Gaussian map and a
+calibrated grasp model.
+
+With the map parameters w, H_D the diagonal precision of the map given the views taken, H_x the diagonal
+Fisher of candidate x and eta(w) the grasp entropy (:mod:`.grasp_entropy`), the Gaussian approximation of
+the map posterior and nabla^2 eta ~ grad_eta grad_eta^T + lambda I give
+
+    I(x) = 1/2 sum_j (grad_eta_j^2 + lambda) (1 / H_D,j - 1 / (H_D,j + H_x,j)),
+
+the expected reduction, by the view x, of the posterior uncertainty of the grasp entropy (the uncertainty of
+the calibrated grasp distribution). j runs over **every** map parameter (means, log-scales, opacities, colours,
+semantics); grad_eta is non-zero on the means of the Gaussians the grasp model reads (its input points are
+those means), so the lambda term alone speaks for the rest. As in the FisherRF score, Gaussians that no taken
+view constrains (``precision["constrained"] == 0``) are left out, instead of letting 1 / lambda dominate.
+
+grad_eta comes from ``num_grasps`` grasps sampled from the model's E_S by annealed Langevin dynamics on the
+map's grasp points (held fixed), then one backward pass through p_S at those grasps to the means
+(:func:`.grasp_entropy.entropy_gradient_objective`, with the corrected sign).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..grasping.ebm.losses import sigma_of
+from ..grasping.ebm.sampler import SamplerConfig, initial_grasps, langevin
+from ..perception.gaussian_map.config import FisherConfig, PointsConfig
+from ..perception.gaussian_map.fisher import candidate_fisher, training_precision
+from ..perception.gaussian_map.gaussians import PARAM_NAMES
+from ..perception.gaussian_map.points import grasp_points
+from .grasp_entropy import bernoulli_entropy, entropy_gradient_objective
+
+
+@dataclass(frozen=True)
+class GainConfig:
+    """Settings of the ActiveGrasp information gain."""
+
+    hessian_lambda: float = 1e-4
+    """lambda of nabla^2 eta ~ grad_eta grad_eta^T + lambda I (the paper's best value)."""
+    fisher: FisherConfig = field(default_factory=FisherConfig.activegrasp)
+    """Channels, parameters and resolutions of H_D and H_x (RGB + depth, every parameter)."""
+    points: PointsConfig = field(default_factory=PointsConfig)
+    """How the grasp model's input points are drawn from the map."""
+    sampler: SamplerConfig = field(default_factory=SamplerConfig)
+    """Langevin sampling of the grasps that estimate grad_eta (512 by default)."""
+
+
+def model_points(gmap, cfg: PointsConfig, means: torch.Tensor) -> tuple[torch.Tensor, object]:
+    """(1024, 4) model input points ``[x y z l]`` from the map, differentiable w.r.t. ``means``, and the GraspPoints."""
+    gp = grasp_points(gmap, cfg)
+    fg = means[gp.foreground_index]
+    bg = means[gp.background_index] if len(gp.background_index) else gp.centre.to(means.dtype)[None].expand(len(fg), 3)
+    pts = torch.cat([torch.cat([fg, torch.ones_like(fg[:, :1])], 1), torch.cat([bg, torch.zeros_like(bg[:, :1])], 1)], 0)
+    return pts, gp
+
+
+def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0) -> tuple[torch.Tensor, dict]:
+    """(grad_eta w.r.t. the means (N, 3), info) with info = {eta, mean p_S, timings}."""
+    t0 = time.perf_counter()
+    means = gmap.means.detach().to(torch.float32).clone().requires_grad_(True)
+    pts, _ = model_points(gmap, cfg.points, means)
+    gen = torch.Generator().manual_seed(int(seed))
+    with torch.no_grad():
+        fixed = pts.detach()[None]
+        scene0 = model.encode(fixed)
+    T = initial_grasps(fixed, cfg.sampler.num_grasps, cfg.sampler, gen)
+    T = langevin(model, scene0, T, cfg.sampler, gen)
+    t1 = time.perf_counter()
+    scene = model.encode(pts[None])
+    width = torch.full(T.shape[:2], cfg.sampler.width)
+    log_ps, _ = model.log_probs(scene, T, width, float(sigma_of(cfg.sampler.k_min)))
+    p_s = log_ps.exp()[0]
+    h = bernoulli_entropy(p_s)
+    (grad,) = torch.autograd.grad(entropy_gradient_objective(h, -log_ps[0]), means)
+    t2 = time.perf_counter()
+    return grad.detach().to(gmap.dtype), {"eta": float(h.detach().mean()), "mean_p_success": float(p_s.detach().mean()),
+                                 "grasp_sampling": t1 - t0, "grad_eta": t2 - t1}
+
+
+def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, torch.Tensor], grad_means: torch.Tensor,
+                     hessian_lambda: float = 1e-4) -> torch.Tensor:
+    """(V,) I(x) for candidate Fishers ``candidate`` (tensors leading with V) given H_D ``precision`` and
+    grad_eta on the means (N, 3) (zero on every other parameter)."""
+    mask = precision.get("constrained")
+    total = None
+    for name in PARAM_NAMES:
+        if name not in candidate:
+            continue
+        hd, hx = precision[name][None], candidate[name]
+        reduction = 1.0 / hd - 1.0 / (hd + hx)
+        g2 = (grad_means ** 2)[None] if name == "means" else torch.zeros_like(hd)
+        r = (g2 + hessian_lambda) * reduction
+        if mask is not None:
+            r = r * (mask[None, :, None] if r.ndim == 3 else mask[None])
+        s = 0.5 * r.reshape(r.shape[0], -1).sum(1)
+        total = s if total is None else total + s
+    if total is None:
+        raise ValueError("empty Fisher dictionary")
+    return total
+
+
+def activegrasp_scores(model, gmap, taken_views, candidate_poses: np.ndarray, intrinsics,
+                       cfg: GainConfig = GainConfig(), seed: int = 0, render_cfg=None) -> tuple[np.ndarray, dict]:
+    """(K,) I(x) of every candidate pose, and timings {grasp_sampling, grad_eta, fisher, gain} plus eta."""
+    from ..perception.gaussian_map.config import RenderConfig
+
+    render_cfg = render_cfg or RenderConfig()
+    grad, info = entropy_gradient(model, gmap, cfg, seed)
+    t0 = time.perf_counter()
+    hd = training_precision(gmap, taken_views, cfg.fisher, render_cfg)
+    hx = candidate_fisher(gmap, candidate_poses, intrinsics, cfg.fisher, render_cfg)
+    t1 = time.perf_counter()
+    gain = information_gain(hx, hd, grad, cfg.hessian_lambda)
+    info.update(fisher=t1 - t0, gain=time.perf_counter() - t1)
+    return gain.detach().double().numpy(), info
