@@ -1,0 +1,100 @@
+"""The ActiveGrasp view selector (paper Sec. 3.2): the candidate that most reduces the uncertainty of the
+calibrated grasp distribution, through the Gaussian approximation of the map posterior.
+
+Per decision: the episode's Gaussian map is updated with the new views (:class:`.episode_map.MapSelector`);
+512 grasps are sampled from the calibrated energy model on the map's grasp points; grad_eta, the gradient of
+the grasp entropy w.r.t. the map, comes from one backward pass (with the **corrected sign** of the paper's
+Eq. 10, :mod:`.grasp_entropy`); H_D and the candidates' Fishers come from the compiled kernels; then
+
+    I(x) = 1/2 sum_j (grad_eta_j^2 + lambda) (1 / H_D,j - 1 / (H_D,j + H_x,j))    (:mod:`.grasp_information`)
+
+Example::
+
+    import gymnasium as gym, activegrasp_env
+    from policies.views import make_selector
+    env = gym.make("ActiveGrasp-YCB-v0")
+    obs, _ = env.reset(seed=0)
+    sel = make_selector("activegrasp")
+    sel.reset(seed=0)
+    i = sel.select(obs)                 # the next view; sel.last_scores, sel.last_timings for plots
+    obs, *_ = env.step((0, i))
+"""
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+
+from ..perception.gaussian_map.config import MapConfig
+from .base import available
+from .episode_map import MapSelector, intrinsics_from_observation
+from .grasp_information import GainConfig, activegrasp_scores
+
+
+@dataclass(frozen=True)
+class ActiveGraspConfig:
+    """Settings of :class:`ActiveGraspSelector`."""
+
+    map: MapConfig = field(default_factory=MapConfig)
+    """The Gaussian map (its training and rendering backend)."""
+    gain: GainConfig = field(default_factory=GainConfig)
+    """lambda (1e-4), the Fisher preset (RGB + depth, every parameter), the grasp points and the sampler (512 grasps)."""
+    checkpoint: str | None = None
+    """The grasp model's checkpoint (None: the shipped ``assets/models/ebm.pt``)."""
+    threads: int | None = None
+    """torch CPU threads during a decision (None: leave torch's setting)."""
+
+
+class ActiveGraspSelector(MapSelector):
+    """Information gain of the calibrated grasp distribution (paper Eq. 8-10, sign corrected)."""
+
+    name = "activegrasp"
+
+    def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
+        """``ActiveGraspSelector()``, with keyword overrides of :class:`ActiveGraspConfig` fields, or a ready
+        ``model`` (a :class:`~policies.grasping.ebm.model.GraspEnergyModel`)."""
+        base = config if config is not None else ActiveGraspConfig()
+        self.config = dataclasses.replace(base, **overrides) if overrides else base
+        super().__init__(self.config.map)
+        if model is None:
+            from ..grasping.ebm.policy import DEFAULT_CHECKPOINT, load_model
+
+            model = load_model(self.config.checkpoint or DEFAULT_CHECKPOINT)
+        self.model = model
+        self.last_info: dict = {}
+        """eta and the mean p_S of the sampled grasps at the last decision."""
+        self._decision = 0
+
+    def reset(self, seed: int | None = None) -> None:
+        super().reset(seed)
+        self._decision = 0
+
+    def score(self, observation: dict) -> np.ndarray:
+        """I(x) of every available candidate (NaN where masked); fills ``last_timings`` and ``last_info``."""
+        mask = available(observation)
+        t0 = time.perf_counter()
+        self.update(observation)
+        t1 = time.perf_counter()
+        scores = np.full(mask.shape, np.nan)
+        if len(self.mapper.map) == 0 or not self.mapper.views:
+            scores[mask] = 0.0
+            self.last_timings = {"map_update": t1 - t0, "grasp_sampling": 0.0, "grad_eta": 0.0, "fisher": 0.0, "gain": 0.0}
+            return scores
+        old = torch.get_num_threads()
+        if self.config.threads:
+            torch.set_num_threads(self.config.threads)
+        try:
+            poses = np.asarray(observation["candidate_poses"], dtype=np.float64)[mask]
+            gain, info = activegrasp_scores(self.model, self.mapper.map, self.mapper.taken_views, poses,
+                                            intrinsics_from_observation(observation), self.config.gain,
+                                            seed=self._seed * 1000 + self._decision, render_cfg=self.config.map.render)
+        finally:
+            torch.set_num_threads(old)
+        self._decision += 1
+        scores[mask] = gain
+        self.last_info = {"eta": info["eta"], "mean_p_success": info["mean_p_success"]}
+        self.last_timings = {"map_update": t1 - t0, **{k: info[k] for k in ("grasp_sampling", "grad_eta", "fisher", "gain")}}
+        return scores
