@@ -79,7 +79,7 @@ class ActiveGraspSelector(MapSelector):
         self.update(observation)
         t1 = time.perf_counter()
         scores = np.full(mask.shape, np.nan)
-        if len(self.mapper.map) == 0 or not self.mapper.views:
+        if len(self.mapper.map) == 0 or not self.mapper.taken_views:
             scores[mask] = 0.0
             self.last_timings = {"map_update": t1 - t0, "grasp_sampling": 0.0, "grad_eta": 0.0, "fisher": 0.0, "gain": 0.0}
             return scores

@@ -31,11 +31,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from activegrasp_env.observation import views_from_observation
 from activegrasp_env.types import RGBDView
 
 from ..perception.tsdf import TSDFConfig, TSDFVolume
 from .base import ViewSelector, available
+from .episode_map import unseen_views
 
 
 @dataclass(frozen=True)
@@ -196,15 +196,6 @@ def _march(O, D, who, t0, t1, S, step, tsdf, vals, observed, countable) -> np.nd
     return who[:, None].repeat(S, 1)[count] * (n**3) + flat[count]
 
 
-def _unseen_views(observation: dict, seen_poses: list[np.ndarray]) -> tuple[list[RGBDView], bool]:
-    """(views not seen yet, restart): the views beyond the first ``len(seen_poses)``; ``restart`` when the
-    observation's views do not extend the seen ones (a new episode without ``reset``): then all its views."""
-    views = views_from_observation(observation)
-    n = len(seen_poses)
-    restart = len(views) < n or any(not np.allclose(v.pose, p) for v, p in zip(views, seen_poses))
-    return (views if restart else views[n:]), restart
-
-
 def nearest_point_to_axes(poses: np.ndarray) -> np.ndarray:
     """The point with the least summed squared distance to the optical axes of ``poses`` (where they all look)."""
     poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
@@ -244,7 +235,7 @@ class BreyerSelector(ViewSelector):
 
     def update(self, observation: dict) -> int:
         """Fuse the observation's unseen views into the TSDF (the cube is placed at the first call); returns how many."""
-        views, restart = _unseen_views(observation, self._seen)
+        views, restart = unseen_views(observation, self._seen)
         if restart:
             self.reset()
         for v in views:

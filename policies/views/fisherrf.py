@@ -25,13 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from activegrasp_env.observation import views_from_observation
-from activegrasp_env.types import CameraIntrinsics, RGBDView
-
 from ..perception.gaussian_map.config import FisherConfig, MapConfig
 from ..perception.gaussian_map.fisher import candidate_fisher, information_gain, training_precision
-from ..perception.gaussian_map.train import GaussianMapper
-from .base import ViewSelector, available
+from .base import available
+from .episode_map import MapSelector, intrinsics_from_observation
 
 REGIONS = ("map", "target")
 
@@ -59,23 +56,7 @@ class FisherRFConfig:
             raise ValueError(f"target_threshold must be in [0, 1), got {self.target_threshold}")
 
 
-def intrinsics_from_observation(observation: dict) -> CameraIntrinsics:
-    """The camera intrinsics of an observation (K and the image size of its ``depth`` stack)."""
-    K = np.asarray(observation["intrinsics"], dtype=np.float64)
-    h, w = np.asarray(observation["depth"]).shape[1:3]
-    return CameraIntrinsics(int(w), int(h), float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2]))
-
-
-def _unseen_views(observation: dict, seen_poses: list[np.ndarray]) -> tuple[list[RGBDView], bool]:
-    """(views not seen yet, restart): the views beyond the first ``len(seen_poses)``; ``restart`` when the
-    observation's views do not extend the seen ones (a new episode without ``reset``): then all its views."""
-    views = views_from_observation(observation)
-    n = len(seen_poses)
-    restart = len(views) < n or any(not np.allclose(v.pose, p) for v, p in zip(views, seen_poses))
-    return (views if restart else views[n:]), restart
-
-
-class FisherRFSelector(ViewSelector):
+class FisherRFSelector(MapSelector):
     """FisherRF: the candidate whose RGB image carries the most Fisher information relative to the taken views."""
 
     name = "fisherrf"
@@ -83,40 +64,12 @@ class FisherRFSelector(ViewSelector):
     def __init__(self, config: FisherRFConfig | None = None, **overrides):
         """``FisherRFSelector()``, ``FisherRFSelector(region="target")`` or ``FisherRFSelector(FisherRFConfig(...))``;
         keyword arguments override fields of the config."""
-        super().__init__()
         base = config if config is not None else FisherRFConfig()
         self.config = dataclasses.replace(base, **overrides) if overrides else base
-        self._seed = self.config.map.train.seed
+        super().__init__(self.config.map)
         self.last_region = self.config.region
         """The region the last score summed over (``"map (no target Gaussians)"`` when a target region was asked
         for but the map had none)."""
-        self.mapper = self._new_mapper()  # also loads the compiled kernels (never inside a decision)
-        self._seen: list[np.ndarray] = []
-
-    def _new_mapper(self) -> GaussianMapper:
-        cfg = self.config.map
-        if self._seed != cfg.train.seed:
-            cfg = dataclasses.replace(cfg, train=dataclasses.replace(cfg.train, seed=self._seed))
-        return GaussianMapper(cfg)
-
-    def reset(self, seed: int | None = None) -> None:
-        """Start an episode with an empty map (``seed``, if given, seeds the map's training)."""
-        super().reset(seed)
-        if seed is not None:
-            self._seed = int(seed)
-        self.mapper = self._new_mapper()
-        self._seen = []
-
-    def update(self, observation: dict) -> int:
-        """Add the observation's views the map has not seen yet; returns how many were added."""
-        views, restart = _unseen_views(observation, self._seen)
-        if restart:
-            self.mapper = self._new_mapper()
-            self._seen = []
-        for v in views:
-            self.mapper.add_view(v)
-            self._seen.append(np.array(v.pose, dtype=np.float64))
-        return len(views)
 
     def region_weights(self) -> torch.Tensor | None:
         """(N,) 0/1 weights of the Gaussians in the scored region (None: the whole map)."""
@@ -137,7 +90,7 @@ class FisherRFSelector(ViewSelector):
         t1 = time.perf_counter()
         scores = np.full(mask.shape, np.nan)
         gmap = self.mapper.map
-        if len(gmap) == 0 or not self.mapper.views:  # nothing observed (no finite depth anywhere)
+        if len(gmap) == 0 or not self.mapper.taken_views:  # nothing observed (no finite depth anywhere)
             scores[mask] = 0.0
             self.last_timings = {"map_update": t1 - t0, "fisher": 0.0, "gain": 0.0}
             return scores
