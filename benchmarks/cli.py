@@ -10,6 +10,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp scenes                        # regenerate the fixed benchmark scene files
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
+    activegrasp train export --run RUN --out assets/models/ebm.pt         # ship a trained model
     activegrasp objects procedural-list       # regenerate the procedural object list
 
 Modules are imported only when their subcommand runs, so ``activegrasp --help`` is instant.
@@ -36,9 +37,14 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "env": ("benchmarks.env_speed", "speed of the Gymnasium env (reset, view step, episode)"),
         "map": ("benchmarks.map_speed", "speed and quality of the Gaussian map and its Fisher"),
         "reach": ("benchmarks.reachability", "reachable candidate views, camera roll fixed vs free"),
+        "views": ("benchmarks.view_speed", "decision time of every view selector, by phase"),
+        "sampler": ("benchmarks.sampler_speed", "Langevin sampler settings: decision time against sample quality"),
+        "grasps": ("benchmarks.grasp_compare", "grasp policies side by side in the YCB env (SR, ECE(Bullet))"),
+        "ebm": ("benchmarks.ebm_eval", "the grasp model and its ablations on the YCB test split (Tab. 3)"),
     },
     "train": {
         "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),
+        "export": ("policies.grasping.ebm.export", "export a training run as a shippable model file"),
     },
     "objects": {
         "procedural-list": ("activegrasp_env.objects.procedural_list", "regenerate the procedural object list"),
