@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import gymnasium as gym
@@ -240,16 +239,13 @@ def test_breyer_centres_on_the_candidates_when_the_target_is_unseen():
     assert np.allclose(nearest_point_to_axes(np.stack(poses)), [0.02, -0.01, 0.03], atol=1e-6)
 
 
-def test_breyer_scores_128_candidates_quickly():
+def test_breyer_scores_128_candidates():
     views = [render_scene(_around(a), K256) for a in (0, 25)]
     obs = _observation(views, list(candidate_view_poses(CENTRE, ProtocolConfig(), np.random.default_rng(0))))
     sel = BreyerSelector()
     sel.score(obs)  # fuses the views
-    t = time.perf_counter()
-    scores = sel.score(obs)
-    dt = time.perf_counter() - t
+    scores = sel.score(obs)  # (its speed is measured by benchmarks/view_speed.py, not here)
     assert scores.shape == (128,) and np.isfinite(scores).all() and scores.max() > 0
-    assert dt < 2.0, dt  # goal: <= 1 s per decision on one core (the shared test machine gets slack)
 
 
 # ------------------------------------------------------------------------------------------------ FisherRF
@@ -285,7 +281,7 @@ def test_fisherrf_target_region_falls_back_to_the_map_without_target_gaussians()
 
 
 # ------------------------------------------------------------------------------------------------ real env
-def _run_episode(selector: ViewSelector, seed: int = 0) -> dict:
+def _run_episode(selector: ViewSelector, seed: int = 0, grasp_policy=None) -> dict:
     from policies.grasping.antipodal import AntipodalGraspPolicy
 
     env = gym.make("ActiveGrasp-Procedural-v0", num_objects=3, view_budget=2)
@@ -302,7 +298,8 @@ def _run_episode(selector: ViewSelector, seed: int = 0) -> dict:
             assert info.get("view_taken"), info
             assert not terminated
         assert len(chosen) == 2 and obs["views_taken"] == 4
-        grasps = AntipodalGraspPolicy()(views_from_observation(obs), max_grasps=env.unwrapped.max_grasps, seed=seed)
+        grasp_policy = grasp_policy or AntipodalGraspPolicy()
+        grasps = grasp_policy(views_from_observation(obs), max_grasps=env.unwrapped.max_grasps, seed=seed)
         obs, _, terminated, _, info = env.step((1, grasps))
         assert terminated and info["outcome"] in {o.value for o in Outcome}
         return info
