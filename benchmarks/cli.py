@@ -41,6 +41,8 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "sampler": ("benchmarks.sampler_speed", "Langevin sampler settings: decision time against sample quality"),
         "grasps": ("benchmarks.grasp_compare", "grasp policies side by side in the YCB env (SR, ECE(Bullet))"),
         "ebm": ("benchmarks.ebm_eval", "the grasp model and its ablations on the YCB test split (Tab. 3)"),
+        "run": ("benchmarks.runner", "run a benchmark protocol (quick, paper100, paper400) for some methods, resumable"),
+        "report": ("benchmarks.report", "tables, plots and the leaderboard of benchmark results"),
     },
     "train": {
         "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),

@@ -1,0 +1,124 @@
+"""Benchmark methods: ``"<view selector>+<grasp policy>"`` strings, e.g. ``random+antipodal`` or ``fisherrf+ebm``.
+
+The selector part is a name of :mod:`policies.views.registry` (``random``, ``fisherrf``, ``breyer``,
+``activegrasp``), an alias below, or a class by import path ``package.module:Class``; the grasp part is a
+name of :mod:`policies.grasping.registry` (``antipodal``, ``ebm``, ``ebm-uncalibrated``) or an import path.
+
+=================  =========================================================================================
+alias              meaning
+=================  =========================================================================================
+``random10``       the random selector with 8 more views than the protocol (the paper's Random-10: a view
+                   budget of 10 on the 2-view protocols)
+=================  =========================================================================================
+
+The paper's methods: ``random+antipodal``, ``random+ebm``, ``random10+ebm``, ``fisherrf+ebm``, ``breyer+ebm``,
+``activegrasp+ebm``, and ``random+ebm-uncalibrated`` for the calibration comparison (:data:`PAPER_METHODS`).
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+from dataclasses import dataclass
+
+SELECTOR_ALIASES: dict[str, tuple[str, int]] = {"random10": ("random", 8)}
+"""alias -> (selector name, views added to the protocol's view budget)."""
+PAPER_METHODS = ("random+antipodal", "random+ebm", "random10+ebm", "fisherrf+ebm", "breyer+ebm", "activegrasp+ebm",
+                 "random+ebm-uncalibrated")
+
+
+class MethodError(ValueError):
+    """A method string that does not name a selector and a grasp policy."""
+
+
+@dataclass(frozen=True)
+class Method:
+    """A parsed method: what the runner builds in every worker."""
+
+    name: str
+    """The method string as written (the ``method`` of a record)."""
+    selector: str
+    """Selector name or import path (aliases resolved)."""
+    grasp: str
+    """Grasp policy name or import path."""
+    extra_views: int = 0
+    """Views added to the protocol's view budget."""
+
+    def view_budget(self, protocol_budget: int) -> int:
+        return protocol_budget + self.extra_views
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def selector_names() -> list[str]:
+    from policies.views.registry import available_selectors
+
+    return sorted({*available_selectors(), *SELECTOR_ALIASES})
+
+
+def grasp_names() -> list[str]:
+    from policies.grasping.registry import available_grasp_policies
+
+    return available_grasp_policies()
+
+
+def parse_method(spec: str, check_files: bool = True) -> Method:
+    """``"fisherrf+ebm"`` -> Method; MethodError with a "did you mean" for unknown parts. Import paths are
+    imported (so a typo shows now, not in a worker); with ``check_files`` a grasp policy's missing
+    checkpoint is a FileNotFoundError naming the file."""
+    from policies.grasping.registry import GraspPolicyNotFoundError, check_grasp_policy_name
+    from policies.views.registry import SelectorNotFoundError, selector_class
+
+    if not isinstance(spec, str) or spec.count("+") != 1:
+        raise MethodError(f"a method is '<view selector>+<grasp policy>' (exactly one '+'), got {spec!r}; "
+                          f"e.g. {list(PAPER_METHODS)}")
+    sel, grasp = (part.strip() for part in spec.split("+"))
+    if not sel or not grasp:
+        raise MethodError(f"method {spec!r}: both the view selector and the grasp policy must be given")
+    extra = 0
+    if sel in SELECTOR_ALIASES:
+        sel, extra = SELECTOR_ALIASES[sel]
+    elif ":" in sel:
+        try:
+            selector_class(sel)
+        except (SelectorNotFoundError, TypeError) as e:
+            raise MethodError(f"method {spec!r}: {e}") from None
+    elif sel not in selector_names():
+        raise MethodError(f"method {spec!r}: unknown view selector {sel!r}{_hint(sel, selector_names())}; allowed: "
+                          f"{selector_names()}, or a class by import path 'package.module:Class'")
+    if ":" not in grasp and grasp not in grasp_names():
+        raise MethodError(f"method {spec!r}: unknown grasp policy {grasp!r}{_hint(grasp, grasp_names())}; allowed: "
+                          f"{grasp_names()}, or a class by import path 'package.module:Class'")
+    if ":" in grasp or check_files:
+        try:
+            check_grasp_policy_name(grasp)
+        except (GraspPolicyNotFoundError, TypeError) as e:
+            raise MethodError(f"method {spec!r}: {e}") from None
+        except FileNotFoundError as e:
+            raise FileNotFoundError(f"method {spec!r}: {e}") from None
+    return Method(name=spec.strip(), selector=sel, grasp=grasp, extra_views=extra)
+
+
+def parse_methods(specs: list[str], check_files: bool = True) -> list[Method]:
+    """Several methods; a repeated one is an error."""
+    methods = [parse_method(s, check_files) for s in specs]
+    names = [m.name for m in methods]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise MethodError(f"method(s) {dup} given more than once")
+    if not methods:
+        raise MethodError(f"no method given; e.g. {list(PAPER_METHODS)}")
+    return methods
+
+
+def build(method: Method):
+    """(view selector, grasp policy) instances of a method (called once per worker)."""
+    from policies.grasping.registry import make_grasp_policy
+    from policies.views.registry import make_selector
+
+    return make_selector(method.selector), make_grasp_policy(method.grasp)
+
+
+def _hint(word: str, choices: list[str]) -> str:
+    close = difflib.get_close_matches(word.lower(), choices, n=2, cutoff=0.5)
+    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""

@@ -1,0 +1,444 @@
+"""Tables, plots and the leaderboard of benchmark results (``activegrasp bench report``).
+
+    activegrasp bench report results/                      # every <protocol>.jsonl in results/
+    activegrasp bench report results/ --out report/        # where the .md, .csv and .png files go
+    activegrasp bench report a/ b/ --leaderboard LEADERBOARD.md
+
+Per method, the paper's Tab. 1 layout: Success, Drop, Fail, Invalid, SR (with its 95 % Wilson score interval)
+and ECE (15 equal-width bins, over the executed grasps that carry a predicted success probability; Invalid
+trials execute nothing and have none). Trials recorded as ``error`` are counted apart and left out of SR. Every
+pair of methods is compared on the trials both ran (non-error): the exact McNemar test, i.e. a two-sided
+binomial test of the discordant pairs (one method succeeds, the other does not) against 1/2. Outputs per
+protocol: ``<protocol>.md``, ``<protocol>.csv`` (one row per method), ``<protocol>_pairs.csv``, and the plots
+``<protocol>_sr.png`` (SR with intervals), ``<protocol>_reliability.png`` (a reliability diagram per method
+with probabilities) and ``<protocol>_times.png`` (mean seconds per trial by stage). ``--leaderboard`` merges
+several result folders into one Markdown table; it refuses runs of different protocols (name or content
+hash) or package versions, and a method present in two folders.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+OUTCOMES = ("success", "drop", "fail", "invalid")
+ECE_BINS = 15
+STAGES = (("reset", "reset"), ("select", "view selection"), ("view_step", "view motion"),
+          ("grasp_decision", "grasp decision"), ("grasp_execution", "grasp execution"))
+"""(timings key, label) of the stages of a trial, in order."""
+
+
+class ReportError(ValueError):
+    """Results that cannot be reported or merged together."""
+
+
+# --------------------------------------------------------------------------------------------------- statistics
+def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """The 95 % Wilson score interval of k successes in n trials ((nan, nan) for n = 0)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mcnemar_exact(b: int, c: int) -> float:
+    """Two-sided exact McNemar p-value of b and c discordant pairs: 2 P(X <= min(b, c)), X ~ Bin(b + c, 1/2),
+    capped at 1 (1 when there is no discordant pair)."""
+    n = b + c
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2**n
+    return min(1.0, 2.0 * tail)
+
+
+def expected_calibration_error(conf: Sequence[float], correct: Sequence[bool], bins: int = ECE_BINS) -> float:
+    """ECE with ``bins`` equal-width bins (the grasp model's own :func:`~policies.grasping.ebm.calibration.ece`)."""
+    from policies.grasping.ebm.calibration import ece
+
+    return ece(np.asarray(conf, dtype=np.float64), np.asarray(correct, dtype=np.float64), bins)
+
+
+# ------------------------------------------------------------------------------------------------------ loading
+def read_jsonl(path: str | Path) -> list[dict]:
+    """The records of one results file (a partly written last line, from a killed run, is ignored)."""
+    text = Path(path).read_text(encoding="utf-8")
+    lines = text.split("\n")
+    if lines and lines[-1].strip():  # no final newline: the last line was being written
+        lines = lines[:-1]
+    out = []
+    for n, line in enumerate(lines, 1):
+        if line.strip():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError as e:
+                raise ReportError(f"{path}:{n} is not a JSON record ({e})") from None
+    return out
+
+
+def result_files(path: str | Path) -> list[Path]:
+    """``path`` itself if a file, else the ``*.jsonl`` results files of a folder (not the ``*.runs.jsonl`` logs)."""
+    p = Path(path)
+    if p.is_file():
+        return [p]
+    if not p.is_dir():
+        raise ReportError(f"{p} is neither a results folder nor a .jsonl file")
+    files = sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(".runs.jsonl"))
+    if not files:
+        raise ReportError(f"{p} holds no <protocol>.jsonl results file")
+    return files
+
+
+def latest(records: Iterable[dict]) -> list[dict]:
+    """One record per (method, trial): the last one (a retried error is superseded), in first-seen order."""
+    by_key: dict[tuple[str, int], dict] = {}
+    for r in records:
+        by_key[(r["method"], int(r["trial"]))] = r
+    return list(by_key.values())
+
+
+def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
+    """protocol name -> its records (latest per key) over the given folders/files."""
+    by_proto: dict[str, list[dict]] = {}
+    for p in paths:
+        for f in result_files(p):
+            for r in read_jsonl(f):
+                by_proto.setdefault(r["protocol"], []).append(r)
+    return {k: latest(v) for k, v in by_proto.items()}
+
+
+# -------------------------------------------------------------------------------------------------- summaries
+@dataclass
+class MethodSummary:
+    """One row of the table."""
+
+    method: str
+    trials: int
+    """Records (errors included)."""
+    success: int
+    drop: int
+    fail: int
+    invalid: int
+    error: int
+    sr: float
+    """success / (trials - error)."""
+    sr_low: float
+    sr_high: float
+    ece: float
+    """NaN when no executed grasp has a probability."""
+    ece_n: int
+    """Executed grasps with a probability."""
+    mean_p_success: float
+    protocol_trials: int | None
+    times: dict
+    """stage -> mean seconds per trial (over non-error trials), plus ``total``."""
+
+
+def method_order(records: Iterable[dict], methods: Sequence[str] | None = None) -> list[str]:
+    seen = list(dict.fromkeys(r["method"] for r in records))
+    if methods:
+        return [m for m in methods if m in seen] + [m for m in seen if m not in methods]
+    return seen
+
+
+def summarize(records: Sequence[dict], methods: Sequence[str] | None = None) -> list[MethodSummary]:
+    """A :class:`MethodSummary` per method (in ``methods`` order, then first-seen)."""
+    rows = []
+    for m in method_order(records, methods):
+        mine = [r for r in records if r["method"] == m]
+        counts = {o: sum(r["outcome"] == o for r in mine) for o in (*OUTCOMES, "error")}
+        ran = [r for r in mine if r["outcome"] != "error"]
+        n = len(ran)
+        lo, hi = wilson(counts["success"], n)
+        conf = [(float(r["p_success"]), r["outcome"] == "success") for r in ran if r.get("p_success") is not None]
+        e = expected_calibration_error([c for c, _ in conf], [s for _, s in conf]) if conf else float("nan")
+        times = {}
+        for key, _ in STAGES:
+            vals = [_stage_seconds(r, key) for r in ran]
+            times[key] = float(np.mean(vals)) if vals else float("nan")
+        walls = [float(r["wall_s"]) for r in ran if r.get("wall_s") is not None]
+        times["total"] = float(np.mean(walls)) if walls else float("nan")
+        totals = {r.get("protocol_trials") for r in mine}
+        rows.append(MethodSummary(m, len(mine), counts["success"], counts["drop"], counts["fail"], counts["invalid"],
+                                  counts["error"], counts["success"] / n if n else float("nan"), lo, hi, e, len(conf),
+                                  float(np.mean([c for c, _ in conf])) if conf else float("nan"),
+                                  totals.pop() if len(totals) == 1 else None, times))
+    return rows
+
+
+def _stage_seconds(r: dict, key: str) -> float:
+    v = (r.get("timings") or {}).get(key)
+    if v is None:
+        return 0.0
+    return float(sum(v)) if isinstance(v, list) else float(v)
+
+
+@dataclass
+class PairComparison:
+    a: str
+    b: str
+    paired: int
+    """Trials both methods ran without error."""
+    only_a: int
+    only_b: int
+    both: int
+    p_value: float
+
+
+def paired_comparisons(records: Sequence[dict], methods: Sequence[str] | None = None) -> list[PairComparison]:
+    """Exact McNemar between every pair of methods, on the trials both ran."""
+    ok = {(r["method"], int(r["trial"])): r["outcome"] == "success" for r in records if r["outcome"] != "error"}
+    order = method_order(records, methods)
+    trials = sorted({t for _, t in ok})
+    out = []
+    for i, a in enumerate(order):
+        for b in order[i + 1:]:
+            common = [t for t in trials if (a, t) in ok and (b, t) in ok]
+            only_a = sum(ok[(a, t)] and not ok[(b, t)] for t in common)
+            only_b = sum(ok[(b, t)] and not ok[(a, t)] for t in common)
+            both = sum(ok[(a, t)] and ok[(b, t)] for t in common)
+            out.append(PairComparison(a, b, len(common), only_a, only_b, both, mcnemar_exact(only_a, only_b)))
+    return out
+
+
+# ------------------------------------------------------------------------------------------------------ Markdown
+def _pct(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _num(x: float, fmt: str = ".3f") -> str:
+    return "-" if x is None or not math.isfinite(x) else format(x, fmt)
+
+
+def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = None, title: bool = True) -> str:
+    """The Markdown tables of one protocol's records: outcomes, SR and ECE; pairs; time per stage."""
+    records = latest(records)
+    if not records:
+        return "(no records)\n"
+    rows = summarize(records, methods)
+    any_err = any(r.error for r in rows)
+    head = records[0]
+    lines = []
+    if title:
+        lines += [f"**{head['protocol']}** (protocol hash `{head.get('protocol_hash')}`, version {head.get('version')}, "
+                  f"renderer {head.get('renderer')}, {head.get('protocol_trials')} trials per method)", ""]
+    cols = ["Method", "Trials", "Success", "Drop", "Fail", "Invalid"] + (["Error"] if any_err else []) + \
+           ["SR", "SR 95 % CI (Wilson)", "ECE", "ECE n"]
+    lines += ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for s in rows:
+        done = f"{s.trials}" if s.protocol_trials in (None, s.trials) else f"{s.trials}/{s.protocol_trials}"
+        cells = [s.method, done, s.success, s.drop, s.fail, s.invalid] + ([s.error] if any_err else []) + \
+                [_pct(s.sr), f"{_pct(s.sr_low)} - {_pct(s.sr_high)}" if s.trials - s.error else "-", _num(s.ece), s.ece_n]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    if any_err:
+        lines += ["", f"Error trials are left out of SR ({sum(r.error for r in rows)} in all; their tracebacks are in "
+                      "the records; `activegrasp bench run ... --retry-errors` runs them again)."]
+    pairs = paired_comparisons(records, methods)
+    if pairs:
+        lines += ["", "Paired comparison on the trials both methods ran (exact McNemar test on the discordant trials):",
+                  "", "| A | B | paired trials | only A succeeds | only B succeeds | both succeed | p |",
+                  "|---|---|---|---|---|---|---|"]
+        lines += [f"| {p.a} | {p.b} | {p.paired} | {p.only_a} | {p.only_b} | {p.both} | {p.p_value:.3g} |" for p in pairs]
+    lines += ["", "Mean seconds per trial, by stage (wall clock):", "",
+              "| Method | " + " | ".join(label for _, label in STAGES) + " | total |",
+              "|---|" + "---|" * (len(STAGES) + 1)]
+    for s in rows:
+        lines.append(f"| {s.method} | " + " | ".join(_num(s.times[k], ".2f") for k, _ in STAGES)
+                     + f" | {_num(s.times['total'], '.2f')} |")
+    return "\n".join(lines) + "\n"
+
+
+# --------------------------------------------------------------------------------------------------------- CSV
+def write_csv(records: Sequence[dict], path: Path, pairs_path: Path, methods: Sequence[str] | None = None) -> None:
+    rows = summarize(records, methods)
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["method", "trials", "success", "drop", "fail", "invalid", "error", "sr", "sr_ci_low", "sr_ci_high",
+                    "ece", "ece_n", "mean_p_success", *[f"time_{k}_s" for k, _ in STAGES], "time_total_s"])
+        for s in rows:
+            w.writerow([s.method, s.trials, s.success, s.drop, s.fail, s.invalid, s.error, _csv(s.sr), _csv(s.sr_low),
+                        _csv(s.sr_high), _csv(s.ece), s.ece_n, _csv(s.mean_p_success),
+                        *[_csv(s.times[k]) for k, _ in STAGES], _csv(s.times["total"])])
+    with open(pairs_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["a", "b", "paired", "only_a", "only_b", "both", "p_value"])
+        for p in paired_comparisons(records, methods):
+            w.writerow([p.a, p.b, p.paired, p.only_a, p.only_b, p.both, _csv(p.p_value)])
+
+
+def _csv(x: float) -> str:
+    return "" if x is None or not math.isfinite(x) else repr(float(x))
+
+
+# -------------------------------------------------------------------------------------------------------- plots
+def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequence[str] | None = None) -> list[Path]:
+    """The SR, reliability and time plots of one protocol; returns the files written."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = summarize(records, methods)
+    written = []
+    names = [s.method for s in rows]
+    y = np.arange(len(rows))
+
+    fig, ax = plt.subplots(figsize=(7, 0.5 * len(rows) + 1.4))
+    sr = np.array([s.sr for s in rows]) * 100
+    lo = np.array([s.sr_low for s in rows]) * 100
+    hi = np.array([s.sr_high for s in rows]) * 100
+    ax.barh(y, np.nan_to_num(sr), color="tab:blue", alpha=0.75)
+    ax.errorbar(np.nan_to_num(sr), y, xerr=[np.nan_to_num(sr - lo), np.nan_to_num(hi - sr)], fmt="none", ecolor="k", capsize=4)
+    for yi, s in zip(y, rows):
+        ax.text(101, yi, f"{s.success}/{s.trials - s.error}", va="center", fontsize=8)
+    ax.set_yticks(y, names)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 112)
+    ax.set_xlabel("success rate (%), 95 % Wilson interval")
+    ax.set_title(f"{stem}: success rate per method")
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / f"{stem}_sr.png"))
+    plt.close(fig)
+
+    prob = [s for s in rows if s.ece_n > 0]
+    if prob:
+        fig, axes = plt.subplots(1, len(prob), figsize=(3.3 * len(prob), 3.4), squeeze=False)
+        edges = np.linspace(0, 1, ECE_BINS + 1)
+        for ax, s in zip(axes[0], prob):
+            conf = np.array([float(r["p_success"]) for r in records if r["method"] == s.method
+                             and r["outcome"] != "error" and r.get("p_success") is not None])
+            ok = np.array([r["outcome"] == "success" for r in records if r["method"] == s.method
+                           and r["outcome"] != "error" and r.get("p_success") is not None], dtype=float)
+            idx = np.minimum((conf * ECE_BINS).astype(int), ECE_BINS - 1)
+            acc = np.array([ok[idx == b].mean() if (idx == b).any() else np.nan for b in range(ECE_BINS)])
+            cnt = np.array([(idx == b).sum() for b in range(ECE_BINS)])
+            ax.bar(edges[:-1], np.nan_to_num(acc), width=1 / ECE_BINS, align="edge", color="tab:blue", alpha=0.75,
+                   edgecolor="k", linewidth=0.5, label="success rate")
+            ax.plot([0, 1], [0, 1], "k--", linewidth=1, label="calibrated")
+            for b in np.flatnonzero(cnt):
+                ax.text(edges[b] + 0.5 / ECE_BINS, min(0.97, np.nan_to_num(acc[b]) + 0.02), str(cnt[b]), ha="center", fontsize=6)
+            ax.set_xlim(0, 1)
+            ax.set_ylim(0, 1)
+            ax.set_xlabel("predicted p_S of the executed grasp")
+            ax.set_ylabel("observed success")
+            ax.set_title(f"{s.method}\nECE {s.ece:.3f} (n={s.ece_n})", fontsize=9)
+        axes[0][0].legend(fontsize=7, loc="upper left")
+        fig.tight_layout()
+        written.append(_save(fig, out_dir / f"{stem}_reliability.png"))
+        plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 1.6))
+    left = np.zeros(len(rows))
+    for (key, label), color in zip(STAGES, ("tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:red")):
+        vals = np.nan_to_num(np.array([s.times[key] for s in rows]))
+        ax.barh(y, vals, left=left, color=color, label=label)
+        left += vals
+    ax.set_yticks(y, names)
+    ax.invert_yaxis()
+    ax.set_xlabel("mean seconds per trial")
+    ax.set_title(f"{stem}: time per stage")
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / f"{stem}_times.png"))
+    plt.close(fig)
+    return written
+
+
+def _save(fig, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+# -------------------------------------------------------------------------------------------------- leaderboard
+def merge_for_leaderboard(folders: Sequence[str | Path]) -> tuple[list[dict], dict[str, str]]:
+    """All records of several result folders, checked to be one protocol (name and hash) and one package
+    version, each method from one folder only; returns (records, method -> folder)."""
+    records, source = [], {}
+    seen: dict[tuple, str] = {}
+    for folder in folders:
+        recs = [r for f in result_files(folder) for r in read_jsonl(f)]
+        if not recs:
+            raise ReportError(f"{folder}: no records")
+        for r in recs:
+            ident = (r.get("protocol"), r.get("protocol_hash"), r.get("version"))
+            seen.setdefault(ident, str(folder))
+        mine = {r["method"] for r in recs}
+        for m in sorted(mine):
+            if m in source:
+                raise ReportError(f"method {m!r} is in both {source[m]} and {folder}: merge one run of each method")
+            source[m] = str(folder)
+        records += recs
+    if len(seen) > 1:
+        desc = "; ".join(f"{where}: protocol {p!r} (hash {h}), version {v}" for (p, h, v), where in seen.items())
+        raise ReportError(f"refusing to merge runs of different protocols or package versions: {desc}")
+    return latest(records), source
+
+
+def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str:
+    rows = sorted(summarize(records), key=lambda s: (-(s.sr if math.isfinite(s.sr) else -1), s.method))
+    head = records[0]
+    lines = [f"# Leaderboard: {head['protocol']}", "",
+             f"Protocol `{head['protocol']}` (hash `{head.get('protocol_hash')}`, {head.get('protocol_trials')} trials "
+             f"per method), package version {head.get('version')}, renderer {head.get('renderer')}. Made by "
+             "`activegrasp bench report ... --leaderboard`.", "",
+             "| # | Method | Trials | Success | Drop | Fail | Invalid | SR | SR 95 % CI (Wilson) | ECE | results |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for i, s in enumerate(rows, 1):
+        done = f"{s.trials}" if s.protocol_trials in (None, s.trials) else f"{s.trials}/{s.protocol_trials}"
+        lines.append(f"| {i} | {s.method} | {done} | {s.success} | {s.drop} | {s.fail} | {s.invalid} | {_pct(s.sr)} | "
+                     f"{_pct(s.sr_low)} - {_pct(s.sr_high)} | {_num(s.ece)} | `{source[s.method]}` |")
+    return "\n".join(lines) + "\n"
+
+
+# ---------------------------------------------------------------------------------------------------------- CLI
+def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool = True) -> str:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = markdown_report(records)
+    (out_dir / f"{stem}.md").write_text(md)
+    write_csv(latest(records), out_dir / f"{stem}.csv", out_dir / f"{stem}_pairs.csv")
+    if plots:
+        plot_all(latest(records), out_dir, stem)
+    return md
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``activegrasp bench report``."""
+    ap = argparse.ArgumentParser(prog="activegrasp bench report", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("results", nargs="+", help="results folders (or .jsonl files)")
+    ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: <first results folder>/report)")
+    ap.add_argument("--leaderboard", default=None, help="merge the folders into this Markdown leaderboard file")
+    ap.add_argument("--no-plots", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        if a.leaderboard:
+            records, source = merge_for_leaderboard(a.results)
+            text = leaderboard_markdown(records, source)
+            Path(a.leaderboard).parent.mkdir(parents=True, exist_ok=True)
+            Path(a.leaderboard).write_text(text)
+            print(text)
+            print(f"wrote {a.leaderboard}")
+            return 0
+        first = Path(a.results[0])
+        out = Path(a.out) if a.out else (first if first.is_dir() else first.parent) / "report"
+        for proto, recs in load(a.results).items():
+            print(write_report(recs, out, proto, plots=not a.no_plots))
+        print(f"wrote {out}/")
+    except ReportError as e:
+        print(f"activegrasp bench report: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
