@@ -1,0 +1,447 @@
+"""The benchmark runner, protocols, methods and report (issue 13).
+
+Simulator runs use the cheap method (``random+antipodal``) on procedural scenes: the quick protocol end to end,
+kill -9 and resume, a trial that raises, 1 vs 2 workers, and Ray on a local instance (slow). The report's
+numbers are checked against values worked out by hand from a small hand-written JSONL.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmarks import report as rp
+from benchmarks.methods import MethodError, parse_method, parse_methods
+from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, parse_protocol, protocol_hash,
+                                 trial_list, trial_seed)
+from benchmarks.runner import WALL_KEYS, ResultsFile, RunError, jsonable, run
+from policies.grasping.base import GraspPolicy
+from policies.views.random import RandomViewSelector
+
+ROOT = Path(__file__).resolve().parents[1]
+OUTCOMES = {"success", "drop", "fail", "invalid"}
+
+
+# ------------------------------------------------------------------------------------------ user classes (import paths)
+class FlakySelector(RandomViewSelector):
+    """Random views, except that it raises on the trial whose seed is $ACTIVEGRASP_TEST_RAISE_SEED."""
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self._raise = seed is not None and str(seed) == os.environ.get("ACTIVEGRASP_TEST_RAISE_SEED")
+
+    def select(self, observation):
+        if self._raise:
+            raise RuntimeError("deliberate failure of FlakySelector")
+        return super().select(observation)
+
+
+class NotASelector:
+    pass
+
+
+class ConstantGraspPolicy(GraspPolicy):
+    """A user grasp policy: no grasp at all (the env calls that Invalid)."""
+
+    def __call__(self, views, max_grasps=16, seed=None):
+        return np.full((max_grasps, 8), np.nan)
+
+
+def _protocol_file(tmp_path: Path, name: str, ids: list[int], **env) -> Path:
+    env_lines = "".join(f"{k} = {json.dumps(v)}\n" for k, v in env.items())
+    text = (f'[protocol]\nname = "{name}"\nseed = 0\n\n[scenes]\nobject_set = "procedural"\n'
+            f'dir = "assets/scenes/procedural"\nids = {ids}\n\n[targets]\nper_scene = 1\n\n[trials]\nper_target = 1\n\n'
+            f"[env]\n{env_lines}")
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def _strip(records):
+    """Records keyed by (method, trial), wall-clock fields removed."""
+    return {(r["method"], r["trial"]): {k: v for k, v in r.items() if k not in WALL_KEYS} for r in records}
+
+
+# --------------------------------------------------------------------------------------------------------- protocols
+def test_quick_protocol_trials():
+    proto = load_protocol("quick")
+    trials = trial_list(proto)
+    assert proto.object_set == "procedural" and len(trials) == 4
+    assert [t.index for t in trials] == [0, 1, 2, 3]
+    assert [t.scene for t in trials] == ["0000", "0001", "0002", "0003"]
+    index = json.loads((ROOT / "assets/scenes/procedural/index.json").read_text())["scenes"]
+    assert [t.target_name for t in trials] == [e["target"] for e in index[:4]]  # the scenes' own targets
+    assert [t.seed for t in trials] == [trial_seed(0, t.scene_seed, t.target, 0) for t in trials]
+    assert protocol_hash(proto, trials) == protocol_hash(load_protocol("quick"), trial_list(load_protocol("quick")))
+
+
+def test_paper_protocols(ycb_dir):
+    p400, p100 = load_protocol("paper400"), load_protocol("paper100")
+    t400, t100 = trial_list(p400), trial_list(p100)
+    assert len(t400) == 400 and len(t100) == 100
+    assert t100 == t400[:100]  # same scenes, targets and seeds: paper100 is paper400's first repetition
+    scenes = sorted({t.scene for t in t400})
+    assert scenes == [f"{i:04d}" for i in range(20)]
+    index = {e["file"][:4]: e["target"] for e in json.loads((ROOT / "assets/scenes/ycb/index.json").read_text())["scenes"]}
+    for s in scenes:
+        mine = [t for t in t100 if t.scene == s]
+        assert len({t.target for t in mine}) == 5 and mine[0].target_name == index[s]  # own target first
+        assert [t.target for t in t400 if t.scene == s and t.repeat == 3] == [t.target for t in mine]
+    assert len({t.seed for t in t400}) == 400
+
+
+def test_target_rule_by_hand():
+    class Obj:
+        def __init__(self, name):
+            self.name = name
+
+    class FakeScene:
+        objects = [Obj("small_a"), Obj("big"), Obj("small_b"), Obj("small_c"), Obj("huge")]
+        target, seed = 1, 7
+
+    sides = {"small_a": 0.05, "big": 0.2, "small_b": 0.03, "small_c": 0.07, "huge": 0.3}
+
+    def extents(name):
+        return (sides[name], 0.5, 0.5)
+
+    t = choose_targets(FakeScene, 3, 0, 0.075, extents)
+    assert t[0] == 1 and set(t[1:]) <= {0, 2, 3} and len(set(t)) == 3  # own target, then graspable ones
+    assert choose_targets(FakeScene, 3, 0, 0.075, extents) == t
+    everything = choose_targets(FakeScene, 5, 0, 0.075, extents)
+    assert everything[0] == 1 and set(everything[1:4]) == {0, 2, 3} and everything[4] == 4  # large ones last
+
+
+@pytest.mark.parametrize("text, match", [
+    ('[protocol]\nname = "x"\nsede = 1\n', r"unknown key\(s\) 'sede' \(did you mean 'seed'\?\) in \[protocol\]; allowed keys: \['name', 'description', 'seed'\]"),
+    ('[protocol]\nname = "x"\n[scene]\n', r"unknown key\(s\) 'scene' \(did you mean 'scenes'\?\) in the protocol's top level"),
+    ('[protocol]\nname = "x"\n[env]\nview_budjet = 3\n', r"'view_budjet' \(did you mean 'view_budget'\?\) in \[env\]; allowed keys: \['num_initial_views'"),
+    ('[protocol]\ndescription = "no name"\n', r"protocol.name is required"),
+    ('[protocol]\nname = "a b"\n', r"protocol.name must be"),
+    ('[protocol]\nname = "x"\nseed = -1\n', r"protocol.seed must be an integer in \[0, 4294967295\], got -1"),
+    ('[protocol]\nname = "x"\n[scenes]\nobject_set = "ycbb"\n', r"scenes.object_set must be one of \['procedural', 'ycb'\], got 'ycbb' \(did you mean 'ycb'\?\)"),
+    ('[protocol]\nname = "x"\n[scenes]\ncount = 2\nids = [0]\n', r"scenes.count and scenes.ids exclude each other"),
+    ('[protocol]\nname = "x"\n[scenes]\ncount = "4"\n', r"scenes.count must be an integer >= 1, got '4' \(str\)"),
+    ('[protocol]\nname = "x"\n[scenes]\ncount = 99\n', r"scenes.count = 99 but .* has only 10 scenes"),
+    ('[protocol]\nname = "x"\n[scenes]\nids = [0, 42]\n', r"scenes.ids \[42\] are not in"),
+    ('[protocol]\nname = "x"\n[scenes]\ndir = "no/such/dir"\n', r"scenes.dir 'no/such/dir': no scene folder with an index.json"),
+    ('[protocol]\nname = "x"\n[targets]\nper_scene = 11\n', r"targets.per_scene must be an integer in \[1, 10\], got 11"),
+    ('[protocol]\nname = "x"\n[targets]\nmax_min_extent = 0\n', r"targets.max_min_extent must be a finite number > 0.0"),
+    ('[protocol]\nname = "x"\n[trials]\nper_target = 0\n', r"trials.per_target must be an integer >= 1, got 0"),
+    ('[protocol]\nname = "x"\n[env]\nrenderer = "opengl"\n', r"env.renderer must be one of \['tiny', 'egl'\], got 'opengl'"),
+    ('[protocol]\nname = "x"\n[env]\nview_budget = -1\n', r"\[env\]: view_budget must be an integer >= 0, got -1"),
+    ('[protocol]\nname = "x"\n[env]\nimage_size = 64\n', r"\[env\]: image_size must be an int >= 256"),
+    ('scenes = 3\n[protocol]\nname = "x"\n', r"\[scenes\] must be a table"),
+    ('[protocol\nname = "x"\n', r"not valid TOML"),
+])
+def test_protocol_errors_name_the_field(tmp_path, text, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ProtocolError, match=match):
+        load_protocol(path)
+
+
+def test_protocol_names_and_paths(tmp_path):
+    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['paper100', 'paper400', 'quick'\]"):
+        load_protocol("paper40")
+    with pytest.raises(ProtocolError, match="does not exist"):
+        load_protocol(tmp_path / "missing.toml")
+    # a user file elsewhere: its relative scene folder resolves in the project root
+    proto = load_protocol(_protocol_file(tmp_path, "mine", [3, 1], view_budget=1))
+    assert [t.scene for t in trial_list(proto)] == ["0003", "0001"] and proto.view_budget == 1
+    assert parse_protocol({"protocol": {"name": "d"}}).object_set == "procedural"
+
+
+# ----------------------------------------------------------------------------------------------------------- methods
+def test_method_names():
+    m = parse_method("random10+ebm", check_files=False)
+    assert (m.selector, m.grasp, m.extra_views, m.view_budget(2)) == ("random", "ebm", 8, 10)
+    assert parse_method("fisherrf+antipodal").selector == "fisherrf"
+    user = parse_method(f"{__name__}:FlakySelector+{__name__}:ConstantGraspPolicy")
+    assert user.selector.endswith(":FlakySelector") and user.extra_views == 0
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("random", r"exactly one '\+'"),
+    ("random+antipodal+ebm", r"exactly one '\+'"),
+    ("+antipodal", r"both the view selector and the grasp policy"),
+    ("randm+antipodal", r"unknown view selector 'randm' \(did you mean 'random'"),
+    ("fisher+ebm", r"unknown view selector 'fisher' \(did you mean 'fisherrf'"),
+    ("random+antipodl", r"unknown grasp policy 'antipodl' \(did you mean 'antipodal'"),
+    ("random+ebm-uncalibratd", r"did you mean 'ebm-uncalibrated'"),
+    ("no_such_pkg.mod:Sel+antipodal", r"module 'no_such_pkg.mod' not found"),
+    (f"{__name__}:NotASelector+antipodal", r"does not subclass policies.views.ViewSelector"),
+    (f"random+{__name__}:FlakySelector", r"does not subclass policies.grasping.GraspPolicy"),
+    (f"random+{__name__}:ConstantGrasp", r"has no attribute 'ConstantGrasp' \(did you mean 'ConstantGraspPolicy'\?\)"),
+])
+def test_method_errors(spec, match):
+    with pytest.raises(MethodError, match=match):
+        parse_method(spec)
+
+
+def test_method_list_and_missing_checkpoints():
+    with pytest.raises(MethodError, match="given more than once"):
+        parse_methods(["random+antipodal", "random+antipodal"])
+    from policies.grasping.registry import MODELS_DIR, make_grasp_policy
+
+    for name, file in (("ebm-uncalibrated", "ebm_uncalibrated.pt"), ("ebm", "ebm.pt")):
+        if not (MODELS_DIR / file).is_file():
+            with pytest.raises(FileNotFoundError, match=f"needs the checkpoint .*{file}"):
+                parse_method(f"random+{name}")
+            with pytest.raises(FileNotFoundError, match=file):
+                make_grasp_policy(name)
+
+
+def test_grasp_policy_registry():
+    from policies.grasping.antipodal import AntipodalGraspPolicy
+    from policies.grasping.registry import (GraspPolicyNotFoundError, available_grasp_policies, make_grasp_policy,
+                                            register_grasp_policy, unregister_grasp_policy)
+
+    assert {"antipodal", "ebm", "ebm-uncalibrated"} <= set(available_grasp_policies())
+    assert isinstance(make_grasp_policy("antipodal"), AntipodalGraspPolicy)
+    assert isinstance(make_grasp_policy(f"{__name__}:ConstantGraspPolicy"), ConstantGraspPolicy)
+    with pytest.raises(GraspPolicyNotFoundError, match=r"unknown grasp policy 'antipodall' \(did you mean 'antipodal'\?\); allowed names"):
+        make_grasp_policy("antipodall")
+    with pytest.raises(TypeError, match="does not subclass"):
+        make_grasp_policy(f"{__name__}:NotASelector")
+    register_grasp_policy("nothing", ConstantGraspPolicy)
+    try:
+        assert isinstance(make_grasp_policy("nothing"), ConstantGraspPolicy)
+        with pytest.raises(ValueError, match="already registered"):
+            register_grasp_policy("nothing", ConstantGraspPolicy)
+    finally:
+        unregister_grasp_policy("nothing")
+
+
+def test_jsonable():
+    x = jsonable({"a": np.float32(0.5), "b": np.int64(3), "c": np.array([[1, 2]]), "d": (np.bool_(True), float("nan")),
+                  3: Path("p")})
+    assert x == {"a": 0.5, "b": 3, "c": [[1, 2]], "d": [True, None], "3": "p"}
+    assert type(x["b"]) is int and type(x["a"]) is float
+    json.dumps(x, allow_nan=False)
+
+
+def test_results_file_lock_and_mixing(tmp_path):
+    with ResultsFile(tmp_path / "quick.jsonl"):
+        with pytest.raises(RunError, match="being written by another run"):
+            ResultsFile(tmp_path / "quick.jsonl")
+    (tmp_path / "quick.jsonl").write_text(json.dumps({"protocol": "quick", "protocol_hash": "0" * 16, "version": "0.1.0",
+                                                      "method": "random+antipodal", "trial": 0, "outcome": "fail"}) + "\n")
+    with pytest.raises(RunError, match="never mixed: use another --out"):
+        run("quick", ["random+antipodal"], tmp_path, progress=False)
+
+
+# ------------------------------------------------------------------------------------------------- simulator runs
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("quick1")
+    summary = run("quick", ["random+antipodal"], out, workers=1, progress=False)
+    return summary
+
+
+def test_quick_protocol_end_to_end(quick_run):
+    s = quick_run
+    assert s.ran == 4 and s.skipped == 0 and len(s.records) == 4
+    lines = s.path.read_text().splitlines()
+    assert len(lines) == 4 and s.path.read_text().endswith("\n")
+    for line, r in zip(lines, s.records):
+        assert json.loads(line) == r  # plain JSON: no NaN, no numpy
+        assert r["protocol"] == "quick" and r["method"] == "random+antipodal" and r["version"] == "0.1.0"
+        assert r["outcome"] in OUTCOMES, (r["outcome"], r.get("traceback"))
+        assert r["renderer"] == "tiny" and r["p_success"] is None  # the antipodal policy has no probabilities
+        assert len(r["views"]) == 2 and r["views_taken"] == 2 + 2 - len(r["view_rejections"])
+        assert r["camera_path_length"] > 0 and isinstance(r["seed"], int)
+        assert set(r["timings"]) == {"setup", "reset", "select", "view_step", "grasp_decision", "grasp_execution"}
+        assert len(r["timings"]["select"]) == 2 and r["wall_s"] > 0
+    assert sorted(r["trial"] for r in s.records) == [0, 1, 2, 3]
+    again = run("quick", ["random+antipodal"], s.path.parent, workers=1, progress=False)
+    assert again.ran == 0 and again.skipped == 4 and len(again.path.read_text().splitlines()) == 4
+    md = rp.markdown_report(s.records)
+    k = sum(r["outcome"] == "success" for r in s.records)
+    assert f"| random+antipodal | 4 | {k} |" in md
+    out = s.path.parent / "report"
+    assert rp.main([str(s.path.parent), "--out", str(out)]) == 0
+    assert {"quick.md", "quick.csv", "quick_pairs.csv", "quick_sr.png", "quick_times.png"} <= {f.name for f in out.iterdir()}
+
+
+def test_kill_minus_9_and_resume(tmp_path):
+    proto = _protocol_file(tmp_path, "killme", [4, 5, 6])
+    out = tmp_path / "res"
+    cmd = [sys.executable, "-m", "benchmarks.runner", "--protocol", str(proto), "--methods", "random+antipodal",
+           "--out", str(out), "--workers", "1", "--no-progress", "--no-table"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    path = out / "killme.jsonl"
+    try:
+        deadline = time.time() + 150
+        while time.time() < deadline and proc.poll() is None:
+            if path.exists() and path.read_text().count("\n") >= 1:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, f"the run ended before it was killed: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)  # the runner and its worker, mid-run
+    finally:
+        proc.wait(timeout=30)
+        proc.stderr.close()
+    first = path.read_text().splitlines()
+    assert 1 <= len(first) < 3
+    with open(path, "a") as f:  # as if the kill had come in the middle of writing a line
+        f.write('{"protocol": "killme", "method": "random+antipodal", "trial": 2, "outc')
+    summary = run(proto, ["random+antipodal"], out, workers=1, progress=False)
+    lines = path.read_text().splitlines()
+    assert lines[: len(first)] == first  # what was there is kept as it was
+    assert summary.ran == 3 - len(first) and summary.skipped == len(first)
+    keys = [(json.loads(x)["method"], json.loads(x)["trial"]) for x in lines]
+    assert sorted(keys) == [("random+antipodal", i) for i in range(3)]  # none lost, none twice
+    assert all(json.loads(x)["outcome"] in OUTCOMES for x in lines)
+
+
+def test_a_trial_that_raises_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
+    proto = _protocol_file(tmp_path, "flaky", [7, 8])
+    trials = trial_list(load_protocol(proto))
+    monkeypatch.setenv("ACTIVEGRASP_TEST_RAISE_SEED", str(trials[0].seed))  # the spawned worker inherits it
+    method = f"{__name__}:FlakySelector+antipodal"
+    s = run(proto, [method], tmp_path / "res", workers=1, progress=False)
+    by_trial = {r["trial"]: r for r in s.records}
+    bad, good = by_trial[0], by_trial[1]
+    assert bad["outcome"] == "error" and bad["error_stage"] == "select"
+    assert bad["reason"] == "RuntimeError: deliberate failure of FlakySelector"
+    assert "Traceback (most recent call last)" in bad["traceback"] and "FlakySelector" in bad["traceback"]
+    assert bad["p_success"] is None and bad["timings"]["reset"] > 0
+    assert good["outcome"] in OUTCOMES and len(good["views"]) == 2
+    again = run(proto, [method], tmp_path / "res", workers=1, progress=False)
+    assert again.ran == 0  # an error is a finished trial: never run twice (unless --retry-errors)
+    md = rp.markdown_report(again.records)
+    assert "| Error |" in md and "Error trials are left out of SR" in md
+
+
+@pytest.mark.slow
+def test_one_and_two_workers_give_identical_records(quick_run, tmp_path):
+    two = run("quick", ["random+antipodal"], tmp_path, workers=2, progress=False)
+    assert two.ran == 4
+    assert _strip(two.records) == _strip(quick_run.records)
+
+
+@pytest.mark.slow
+def test_ray_backend_on_a_local_instance(quick_run, tmp_path):
+    try:
+        import ray
+    except ImportError:
+        pytest.skip('ray is not installed (the optional extra: pip install "activegrasp[ray]")')
+    ray.init(num_cpus=1, include_dashboard=False, logging_level="WARNING")
+    try:
+        s = run("quick", ["random+antipodal"], tmp_path, workers=1, backend="ray", progress=False, limit=2)
+    finally:
+        ray.shutdown()
+    assert s.ran == 2 and s.backend == "ray"
+    ref = _strip(quick_run.records)
+    got = _strip(s.records)
+    assert got == {k: ref[k] for k in got}  # the same records as the process backend
+
+
+@pytest.mark.slow
+def test_ebm_method_records_the_probability_of_the_executed_grasp(tmp_path):
+    from policies.grasping.registry import MODELS_DIR
+
+    if not (MODELS_DIR / "ebm.pt").is_file():
+        pytest.skip(f"no shipped grasp model at {MODELS_DIR / 'ebm.pt'}")
+    s = run("quick", ["random+ebm"], tmp_path, workers=0, progress=False, limit=1)
+    r = s.records[0]
+    assert r["outcome"] in OUTCOMES, r.get("traceback")
+    if r["executed_index"] >= 0:
+        assert 0.0 <= r["p_success"] <= 1.0
+    else:
+        assert r["p_success"] is None
+
+
+# ------------------------------------------------------------------------------------------- the report, by hand
+def _rec(method, trial, outcome, p=None, **kw):
+    r = {"protocol": "hand", "protocol_hash": "h" * 16, "protocol_trials": 6, "version": "0.1.0", "renderer": "tiny",
+         "method": method, "trial": trial, "outcome": outcome, "p_success": p, "wall_s": 2.0,
+         "timings": {"reset": 1.0, "select": [0.1, 0.2], "view_step": [0.25, 0.25], "grasp_decision": 0.5,
+                     "grasp_execution": 0.25}}
+    r.update(kw)
+    return r
+
+
+HAND = [  # method A: 6 trials, 3 successes (one trial an error); method B: 5 trials, 1 success
+    _rec("A", 0, "success", 0.9), _rec("A", 1, "fail", 0.9), _rec("A", 2, "success", 0.2), _rec("A", 3, "success", 0.2),
+    _rec("A", 4, "invalid"), _rec("A", 5, "error", traceback="Traceback ..."),
+    _rec("B", 0, "drop"), _rec("B", 1, "fail"), _rec("B", 2, "fail"), _rec("B", 3, "success"), _rec("B", 4, "fail"),
+]
+
+
+def test_report_numbers_by_hand(tmp_path):
+    folder = tmp_path / "hand"
+    folder.mkdir()
+    path = folder / "hand.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in HAND) + '{"protocol": "hand", "meth')  # a cut last line
+    records = rp.load([folder])["hand"]
+    assert len(records) == 11
+    a, b = rp.summarize(records)
+    assert (a.trials, a.success, a.drop, a.fail, a.invalid, a.error) == (6, 3, 0, 1, 1, 1)
+    assert a.sr == pytest.approx(3 / 5)
+    # Wilson, 3 of 5: centre (0.6 + 1.96^2/10) / (1 + 1.96^2/5), half 1.96 sqrt(0.24/5 + 1.96^2/100) / (1 + 1.96^2/5)
+    assert (a.sr_low, a.sr_high) == pytest.approx((0.23072, 0.88238), abs=1e-4)
+    # ECE, 15 bins: {0.9, 0.9} -> bin 13 (accuracy 1/2, gap 0.4), {0.2, 0.2} -> bin 3 (accuracy 1, gap 0.8)
+    assert a.ece_n == 4 and a.ece == pytest.approx(0.5 * 0.4 + 0.5 * 0.8)
+    assert (b.trials, b.success, b.drop, b.fail, b.invalid, b.error, b.ece_n) == (5, 1, 1, 3, 0, 0, 0)
+    assert math.isnan(b.ece)
+    assert (b.sr_low, b.sr_high) == pytest.approx((0.03622, 0.62447), abs=1e-4)  # Wilson, 1 of 5
+    assert a.times["reset"] == 1.0 and a.times["select"] == pytest.approx(0.3) and a.times["view_step"] == 0.5
+    assert a.times["total"] == 2.0
+    # McNemar on trials 0-4 (A's error on 5 is left out): only A succeeds on 0 and 2; only B on none; both on 3
+    (pair,) = rp.paired_comparisons(records)
+    assert (pair.a, pair.b, pair.paired, pair.only_a, pair.only_b, pair.both) == ("A", "B", 5, 2, 0, 1)
+    assert pair.p_value == pytest.approx(0.5)  # 2 * P(X <= 0), X ~ Bin(2, 1/2) = 2 * 1/4
+    assert rp.mcnemar_exact(0, 6) == pytest.approx(2 / 64) and rp.mcnemar_exact(3, 3) == 1.0
+    assert rp.mcnemar_exact(1, 9) == pytest.approx(2 * 11 / 1024)
+    assert all(math.isnan(x) for x in rp.wilson(0, 0))
+    assert rp.wilson(10, 10)[1] == pytest.approx(1.0) and rp.wilson(0, 10)[0] == 0.0
+
+    out = tmp_path / "out"
+    assert rp.main([str(folder), "--out", str(out)]) == 0
+    md = (out / "hand.md").read_text()
+    assert "| A | 6 | 3 | 0 | 1 | 1 | 1 | 60.0 % | 23.1 % - 88.2 % | 0.600 | 4 |" in md
+    assert "| B | 5/6 | 1 | 1 | 3 | 0 | 0 | 20.0 % | 3.6 % - 62.4 % | - | 0 |" in md  # 5 of the 6 trials run
+    assert "| A | B | 5 | 2 | 0 | 1 | 0.5 |" in md
+    import csv
+
+    rows = list(csv.DictReader(open(out / "hand.csv")))
+    assert [r["method"] for r in rows] == ["A", "B"] and float(rows[0]["sr"]) == pytest.approx(0.6)
+    assert float(rows[0]["ece"]) == pytest.approx(0.6) and rows[1]["ece"] == ""
+    pairs = list(csv.DictReader(open(out / "hand_pairs.csv")))
+    assert float(pairs[0]["p_value"]) == pytest.approx(0.5)
+    assert {"hand_sr.png", "hand_reliability.png", "hand_times.png"} <= {f.name for f in out.iterdir()}
+
+
+def _folder(root: Path, name: str, records: list[dict]) -> Path:
+    d = root / name
+    d.mkdir()
+    (d / f"{records[0]['protocol']}.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    return d
+
+
+def test_leaderboard_merges_and_refuses(tmp_path):
+    a = _folder(tmp_path, "a", [r for r in HAND if r["method"] == "A"])
+    b = _folder(tmp_path, "b", [r for r in HAND if r["method"] == "B"])
+    board = tmp_path / "LEADERBOARD.md"
+    assert rp.main([str(a), str(b), "--leaderboard", str(board)]) == 0
+    text = board.read_text()
+    assert text.index("| 1 | A |") < text.index("| 2 | B |") and "hash `hhhhhhhhhhhhhhhh`" in text
+
+    other_version = _folder(tmp_path, "v", [dict(r, version="0.2.0") for r in HAND if r["method"] == "B"])
+    with pytest.raises(rp.ReportError, match="refusing to merge runs of different protocols or package versions"):
+        rp.merge_for_leaderboard([a, other_version])
+    other_proto = _folder(tmp_path, "p", [dict(r, protocol_hash="x" * 16) for r in HAND if r["method"] == "B"])
+    with pytest.raises(rp.ReportError, match="refusing to merge"):
+        rp.merge_for_leaderboard([a, other_proto])
+    with pytest.raises(rp.ReportError, match="method 'A' is in both"):
+        rp.merge_for_leaderboard([a, _folder(tmp_path, "a2", [r for r in HAND if r["method"] == "A"])])
+    assert rp.main([str(a), str(other_version), "--leaderboard", str(tmp_path / "no.md")]) == 2
