@@ -51,6 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=50, help="test scenes used (first N)")
     ap.add_argument("--bullet-scenes", type=int, default=30, help="scenes executed in the simulator for ECE(Bullet)")
     ap.add_argument("--top", type=int, default=16)
+    ap.add_argument("--val", default=None, help="also score the val split (held-out objects) of this training dataset")
     ap.add_argument("--out", default=None, help="write the table as JSON here too")
     args = ap.parse_args(argv)
     ds = GraspDataset(args.data, "test")
@@ -80,6 +81,15 @@ def main(argv: list[str] | None = None) -> int:
                "acc_t_cm": 100 * float(np.median(acc_t)), "acc_r_deg": float(np.degrees(np.median(acc_r))),
                "rec_t_cm": 100 * float(np.median(rec_t)), "rec_r_deg": float(np.degrees(np.median(rec_r))),
                "grasps": int(len(s)), "scenes": n}
+        if args.val:
+            vs, vy = [], []
+            val = GraspDataset(args.val, "val")
+            for i in range(len(val)):
+                it = val[i]
+                vs.append(policy.score(it["points"].numpy(), it["grasps"].numpy()))
+                vy.append(it["success"].numpy())
+            vs, vy = np.concatenate(vs), np.concatenate(vy)
+            row.update(val_AP=average_precision(vs, vy), val_ECE=ece(vs, vy), val_grasps=int(len(vs)))
         row.update(_bullet(policy, ds, args.bullet_scenes, args.top))
         row["seconds"] = round(time.perf_counter() - t0, 1)
         rows.append(row)

@@ -13,7 +13,10 @@ trials where one policy succeeds and the other does not, and, for policies with 
 trials, where no row was executed, have no confidence to judge). ``--out`` writes every trial as JSONL.
 
     python -m benchmarks.grasp_compare --isolated 30 --clutter 40 --policies ebm antipodal
-    python -m benchmarks.grasp_compare --policies ebm=assets/models/ebm.pt ebm-T1=runs/ablate_T/checkpoint.pt
+    python -m benchmarks.grasp_compare --policies ebm antipodal --rescore uncalibrated=assets/models/ebm_uncalibrated.pt
+
+``--rescore`` scores every grasp an EBM policy executed with other models as well (e.g. the same network without
+its temperature fit), so their calibration is compared on exactly the same executed grasps.
 """
 from __future__ import annotations
 
@@ -65,7 +68,8 @@ def trials(setting: str, n: int, seed: int, names: list[str]):
             yield f"seed{seed + i}", seed + i, (lambda env: {})
 
 
-def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int, out: Path | None) -> list[dict]:
+def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int, out: Path | None,
+        rescore: list[tuple[str, object]] = ()) -> list[dict]:
     import gymnasium as gym
 
     import activegrasp_env  # noqa: F401
@@ -102,6 +106,9 @@ def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int,
                                "outcome": end["outcome"], "reason": end["outcome_reason"], "executed_index": k,
                                "p_success": None if k < 0 or not np.isfinite(p[k]) else float(p[k]),
                                "decision_s": round(t2 - t1, 3), "trial_s": round(time.perf_counter() - t0, 3)}
+                        if rescore and rec["p_success"] is not None:  # the executed grasp under other models
+                            pts = _model_points(views)
+                            rec["p_rescored"] = {q: float(m.score(pts, rows[k:k + 1])[0]) for q, m in rescore}
                         records.append(rec)
                         if fh:
                             fh.write(json.dumps(rec) + "\n")
@@ -118,6 +125,15 @@ def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int,
         if fh:
             fh.close()
     return records
+
+
+def _model_points(views):
+    """The grasp model's input points from views (the rule ``EBMGraspPolicy.predict`` uses)."""
+    from activegrasp_env.point_sets import model_input_points
+
+    tgt = np.concatenate([v.points_world(np.asarray(v.target_mask, bool)) for v in views])
+    bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
+    return model_input_points(tgt, bg)
 
 
 def report(records: list[dict]) -> str:
@@ -141,6 +157,15 @@ def report(records: list[dict]) -> str:
             mp = f"{np.mean([a for a, _ in conf]):.2f}" if conf else "-"
             lines.append(f"| {q} | {c['success']} | {c['drop']} | {c['fail']} | {c['invalid']} | "
                          f"{c['success'] / len(mine):.2f} ({lo:.2f}-{hi:.2f}) | {e} | {mp} | {np.median([r['decision_s'] for r in mine]):.2f} |")
+        for q in pols:
+            mine = [r for r in rs if r["policy"] == q and r.get("p_rescored")]
+            for alt in dict.fromkeys(a for r in mine for a in r["p_rescored"]):
+                conf = np.array([r["p_rescored"][alt] for r in mine])
+                hit = np.array([r["outcome"] == "success" for r in mine])
+                own = np.array([r["p_success"] for r in mine])
+                lines.append(f"- the {len(mine)} grasps {q} executed, scored by {alt}: ECE(Bullet) {ece(conf, hit):.3f} "
+                             f"(mean p_S {conf.mean():.2f}); by {q} itself: {ece(own, hit):.3f} (mean p_S {own.mean():.2f}); "
+                             f"success rate {hit.mean():.2f}")
         if len(pols) >= 2:
             ok = {(r["policy"], r["trial"]): r["outcome"] == "success" for r in rs}
             lines.append("")
@@ -159,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--policies", nargs="+", default=["ebm", "antipodal"], help="antipodal, ebm, or NAME=CHECKPOINT")
     ap.add_argument("--isolated", type=int, default=30, help="isolated-object trials (cycling through the 30 objects)")
     ap.add_argument("--clutter", type=int, default=30, help="10-object clutter trials")
+    ap.add_argument("--rescore", nargs="*", default=[], help="NAME=CHECKPOINT: also score each executed EBM grasp with these models")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     ap.add_argument("--out", default=None, help="JSONL file of every trial")
@@ -174,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(a.out) if a.out else None
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
-    recs = run({"isolated": a.isolated, "clutter": a.clutter}, [make_policy(s) for s in a.policies], a.seed, out)
+    recs = run({"isolated": a.isolated, "clutter": a.clutter}, [make_policy(s) for s in a.policies], a.seed, out,
+               [make_policy(s) for s in a.rescore])
     print(report(recs))
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     return 0

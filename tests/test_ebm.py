@@ -276,3 +276,47 @@ def test_training_resumes_exactly(tmp_path):
         assert torch.equal(a["model"][k], b["model"][k]), k
     rows = (tmp_path / "resumed" / "log.csv").read_text().strip().splitlines()
     assert [r.split(",")[0] for r in rows[1:]] == ["1", "2", "3"]
+
+
+def test_export_writes_a_loadable_model_without_optimiser_state(tmp_path):
+    from policies.grasping.ebm.export import export, run_wall_seconds
+    from policies.grasping.ebm.policy import load_model
+    from policies.grasping.ebm.training import TrainConfig, train
+
+    data = _tiny_dataset(tmp_path)
+    cfg = TrainConfig(network=SMALL_NET, scenes_per_step=2, grasps_per_scene=4, sdf_points=16, checkpoint_every=1, log_every=1)
+    train(data, tmp_path / "run", cfg, steps=2, progress=False)
+    train(data, tmp_path / "run", cfg, steps=3, progress=False)  # a resumed run: log.csv's seconds restart
+    rows = [r.split(",") for r in (tmp_path / "run" / "log.csv").read_text().strip().splitlines()[1:]]
+    secs = [float(r[1]) for r in rows]
+    assert abs(run_wall_seconds(tmp_path / "run") - (secs[1] + secs[2])) < 1e-9
+    meta = export(tmp_path / "run", tmp_path / "m.pt", "trained")
+    state = torch.load(tmp_path / "m.pt", weights_only=True)
+    assert "optimizer" not in state and "torch_rng" not in state and state["step"] == 3
+    assert meta["temperature_source"] == "learned in training" and meta["train"]["seed"] == 0
+    model = load_model(tmp_path / "m.pt")
+    assert abs(float(model.temperature) - meta["temperature"]) < 1e-6
+    with pytest.raises(ValueError, match="temperature must be one of"):
+        export(tmp_path / "run", tmp_path / "x.pt", "guess")
+
+
+def test_the_shipped_model_loads_and_grasps_a_real_ycb_target():
+    """The checkpoint in assets/ (a real trained model): its card's facts, and grasps on a real env view."""
+    import gymnasium as gym
+
+    import activegrasp_env  # noqa: F401
+    from activegrasp_env.observation import views_from_observation
+    from policies.grasping.ebm.checkpoint import read_checkpoint
+    from policies.grasping.ebm.policy import DEFAULT_CHECKPOINT, EBMGraspPolicy
+
+    assert DEFAULT_CHECKPOINT.stat().st_size <= 20e6
+    meta = read_checkpoint(DEFAULT_CHECKPOINT)["meta"]
+    assert meta["step"] >= 1000 and meta["train_wall_s"] <= 2 * 3600
+    assert (DEFAULT_CHECKPOINT.parent / "MODEL_CARD.md").is_file()
+    env = gym.make("ActiveGrasp-YCB-v0", view_budget=0)
+    try:
+        obs, _ = env.reset(seed=0)
+        rows, p = EBMGraspPolicy(sampler=SamplerConfig(num_grasps=128)).predict(views_from_observation(obs), 16, seed=0)
+    finally:
+        env.close()
+    assert np.isfinite(rows).all() and ((p > 0) & (p < 1)).all() and np.all(np.diff(p) <= 1e-12)

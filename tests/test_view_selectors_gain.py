@@ -314,3 +314,34 @@ def test_breyer_runs_a_full_episode():
 @pytest.mark.slow
 def test_fisherrf_runs_a_full_episode():
     _run_episode(make_selector("fisherrf"))
+
+
+# ------------------------------------------------------------------------------------------------ ActiveGrasp
+def test_activegrasp_prefers_the_hidden_side_with_the_shipped_model():
+    """The shipped grasp model on a map of the synthetic sphere seen from one side: the candidates that see its
+    hidden side bring more information about the grasp distribution than those that re-see the seen side."""
+    from policies.views.activegrasp import ActiveGraspSelector
+
+    cand = [0, 10, 160, 180, 200]
+    obs = _sphere_observation([0, 20], cand)
+    sel = ActiveGraspSelector()
+    sel.reset(seed=0)
+    s = dict(zip(cand, sel.score(obs)))
+    assert set(sel.last_timings) == {"map_update", "grasp_sampling", "grad_eta", "fisher", "gain"}
+    assert 0.0 < sel.last_info["mean_p_success"] < 1.0 and sel.last_info["eta"] > 0
+    assert all(np.isfinite(v) and v > 0 for v in s.values()), s
+    assert min(s[160], s[180], s[200]) > 1.5 * max(s[0], s[10]), s
+    again = ActiveGraspSelector(model=sel.model)
+    again.reset(seed=0)
+    assert np.array_equal(again.score(_sphere_observation([0, 20], cand)), np.array(list(s.values())))  # seeded: same scores
+
+
+@pytest.mark.slow
+def test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy():
+    from policies.grasping.ebm.policy import EBMGraspPolicy
+
+    policy = EBMGraspPolicy()
+    sel = make_selector("activegrasp", model=policy.model)
+    info = _run_episode(sel, seed=1, grasp_policy=policy)
+    assert info["views_taken"] == 4
+    _run_episode(make_selector("breyer"), seed=1, grasp_policy=policy)

@@ -48,7 +48,7 @@ def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "t
     model = load_model(ck)
     meta = dict(state.get("meta") or {})
     meta.update(step=int(state["step"]), train_wall_s=round(run_wall_seconds(run), 1), source=str(ck),
-                temperature_trained=float(model.temperature))
+                temperature_trained=float(model.temperature.detach()))
     if temperature == "val-fit":
         from ..dataset import GraspDataset
 
@@ -60,7 +60,7 @@ def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "t
         meta.update(temperature_source=f"fitted by NLL on the val split of {data or meta['data']} ({len(y)} grasps)")
     else:
         meta.update(temperature_source="learned in training")
-    meta["temperature"] = float(model.temperature)
+    meta["temperature"] = float(model.temperature.detach())
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out, model, state["network_config"], state["step"], meta=meta)
