@@ -324,8 +324,8 @@ def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequenc
             ax.bar(edges[:-1], np.nan_to_num(acc), width=1 / ECE_BINS, align="edge", color="tab:blue", alpha=0.75,
                    edgecolor="k", linewidth=0.5, label="success rate")
             ax.plot([0, 1], [0, 1], "k--", linewidth=1, label="calibrated")
-            for b in np.flatnonzero(cnt):
-                ax.text(edges[b] + 0.5 / ECE_BINS, min(0.97, np.nan_to_num(acc[b]) + 0.02), str(cnt[b]), ha="center", fontsize=6)
+            for b in np.flatnonzero(cnt):  # grasps per bin, at the foot of its bar
+                ax.text(edges[b] + 0.5 / ECE_BINS, 0.015, str(cnt[b]), ha="center", fontsize=6, color="w" if acc[b] > 0.05 else "k")
             ax.set_xlim(0, 1)
             ax.set_ylim(0, 1)
             ax.set_xlabel("predicted p_S of the executed grasp")
@@ -336,7 +336,7 @@ def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequenc
         written.append(_save(fig, out_dir / f"{stem}_reliability.png"))
         plt.close(fig)
 
-    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 1.6))
+    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 2.0))
     left = np.zeros(len(rows))
     for (key, label), color in zip(STAGES, ("tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:red")):
         vals = np.nan_to_num(np.array([s.times[key] for s in rows]))
@@ -346,7 +346,8 @@ def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequenc
     ax.invert_yaxis()
     ax.set_xlabel("mean seconds per trial")
     ax.set_title(f"{stem}: time per stage")
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(rows) < 3 else -0.15), ncol=len(STAGES),
+              frameon=False)
     fig.tight_layout()
     written.append(_save(fig, out_dir / f"{stem}_times.png"))
     plt.close(fig)

@@ -79,8 +79,11 @@ class TrialWorker:
     """Runs trials of one protocol; envs (one per distinct setting) and each method's policies are built on
     first use and reused. :meth:`run` never raises (an Exception becomes an ``"error"`` record)."""
 
-    def __init__(self, protocol: Protocol, protocol_digest: str, num_trials: int, threads: int | None = 1):
+    def __init__(self, protocol: Protocol, protocol_digest: str, num_trials: int, threads: int | None = 1,
+                 scenes: dict[str, dict] | None = None):
         self.protocol = protocol
+        self.scenes = dict(scenes or {})
+        """scene file -> its contents, read by the runner (so a remote worker needs no copy of the scene files)."""
         self.digest = protocol_digest
         self.num_trials = num_trials
         self._envs: dict[tuple, Any] = {}
@@ -150,7 +153,8 @@ class TrialWorker:
             stage = "reset"
             t = time.perf_counter()
             selector.reset(trial.seed)
-            obs, info = env.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
+            scene = self.scenes.get(trial.scene_file, trial.scene_file)
+            obs, info = env.reset(seed=trial.seed, options={"scene": scene, "target": trial.target})
             timings["reset"] = time.perf_counter() - t
             if info["target_name"] != trial.target_name:
                 raise RuntimeError(f"scene {trial.scene_file} has {info['target_name']!r} at index {trial.target}, the "
@@ -208,12 +212,13 @@ class TrialWorker:
         self._methods.pop(method.name, None)
 
 
-def _worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None) -> None:
+def _worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None,
+                 scenes: dict[str, dict]) -> None:
     """A worker process: trials in, records out, until told to stop or the parent goes away."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    worker = TrialWorker(protocol, digest, num_trials, threads)
+    worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
     try:
         while True:
             try:
@@ -246,8 +251,12 @@ def _crash_record(unit: Unit, base: dict, why: str) -> dict:
     return rec
 
 
+def _worker_args(ctx: dict) -> tuple:
+    return ctx["protocol"], ctx["digest"], ctx["num_trials"], ctx["threads"], ctx["scenes"]
+
+
 def _run_inline(units: list[Unit], ctx: dict) -> Iterator[dict]:
-    worker = TrialWorker(ctx["protocol"], ctx["digest"], ctx["num_trials"], ctx["threads"])
+    worker = TrialWorker(*_worker_args(ctx))
     try:
         for method, trial in units:
             yield worker.run(method, trial)
@@ -267,8 +276,8 @@ def _run_processes(units: list[Unit], ctx: dict, workers: int) -> Iterator[dict]
 
     def start() -> dict:
         parent, child = mpc.Pipe()
-        proc = mpc.Process(target=_worker_main, args=(child, ctx["protocol"], ctx["digest"], ctx["num_trials"],
-                                                      ctx["threads"]), daemon=True, name="activegrasp-bench-worker")
+        proc = mpc.Process(target=_worker_main, args=(child, *_worker_args(ctx)), daemon=True,
+                           name="activegrasp-bench-worker")
         proc.start()
         child.close()
         return {"proc": proc, "conn": parent, "unit": None}
@@ -325,8 +334,8 @@ def import_ray():
 class _RayWorker:
     """The Ray actor: one TrialWorker per actor (made a remote class in :func:`_run_ray`)."""
 
-    def __init__(self, protocol: Protocol, digest: str, num_trials: int, threads: int | None):
-        self.worker = TrialWorker(protocol, digest, num_trials, threads)
+    def __init__(self, protocol: Protocol, digest: str, num_trials: int, threads: int | None, scenes: dict):
+        self.worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
 
     def run(self, method: dict, trial: dict) -> dict:
         return self.worker.run(method, trial)
@@ -345,7 +354,7 @@ def _run_ray(units: list[Unit], ctx: dict, workers: int | None, address: str | N
     n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
     n = max(1, min(n, len(units)))
     actor_cls = ray.remote(num_cpus=1, max_restarts=0)(_RayWorker)
-    args = (ctx["protocol"], ctx["digest"], ctx["num_trials"], ctx["threads"])
+    args = _worker_args(ctx)
     actors = [actor_cls.remote(*args) for _ in range(n)]
     todo: deque[Unit] = deque(units)
     flight: dict[Any, tuple[int, Unit]] = {}
@@ -500,7 +509,9 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                 "renderer": proto.renderer, "view_budget": None, "executed_index": -1, "p_success": None, "views": [],
                 "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None, "camera_path_length": 0.0,
                 "sim_time": 0.0, "lift_height": 0.0}
-        ctx = {"protocol": proto, "digest": digest, "num_trials": len(trials), "threads": threads, "base": base}
+        scenes = {f: json.loads(Path(f).read_text()) for f in dict.fromkeys(t.scene_file for _, t in units)}
+        ctx = {"protocol": proto, "digest": digest, "num_trials": len(trials), "threads": threads, "base": base,
+               "scenes": scenes}
         n_workers = workers if workers is not None else 1
         if backend == "ray":
             stream = _run_ray(units, ctx, workers, address)

@@ -228,6 +228,12 @@ def test_jsonable():
     json.dumps(x, allow_nan=False)
 
 
+def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)  # as if it were not installed
+    with pytest.raises(ImportError, match=r'pip install "activegrasp\[ray\]"'):
+        run("quick", ["random+antipodal"], tmp_path, backend="ray", progress=False)
+
+
 def test_results_file_lock_and_mixing(tmp_path):
     with ResultsFile(tmp_path / "quick.jsonl"):
         with pytest.raises(RunError, match="being written by another run"):
