@@ -89,9 +89,11 @@ class TrialWorker:
         self._envs: dict[tuple, Any] = {}
         self._methods: dict[str, tuple[Any, Any]] = {}
         self.version = package_version()
+        self._old_threads = None
         if threads:
             import torch
 
+            self._old_threads = torch.get_num_threads()
             torch.set_num_threads(int(threads))
 
     def _env(self, method: Method):
@@ -120,6 +122,10 @@ class TrialWorker:
             with contextlib.suppress(Exception):
                 env.close()
         self._envs.clear()
+        if self._old_threads is not None:  # matters when trials ran in the caller's process (workers=0)
+            import torch
+
+            torch.set_num_threads(self._old_threads)
 
     def run(self, method: Method | dict, trial: Trial | dict) -> dict:
         """One trial of one method -> its JSON-safe record."""
