@@ -12,13 +12,14 @@ $(STAMP): setup.cfg pyproject.toml
 	$(PIP) install --upgrade pip
 	# CPU build of PyTorch first: a bare `torch` requirement would pull a multi-GB CUDA build.
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,rl]'
+	$(PIP) install -e '.[test,rl,ray]'
 	touch $(STAMP)
 
 venv: $(STAMP)
 
 demo: $(STAMP)
 	$(PY) -m benchmarks.demo --out out/demo
+	$(PY) -m benchmarks.cli bench run --protocol quick --methods random+antipodal --out out/quick
 
 test: $(STAMP)
 	$(PY) -m pytest -q --durations=10
