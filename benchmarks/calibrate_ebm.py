@@ -6,9 +6,12 @@ validation split is not enough for that: the grasps the policy executes are the 
 (selected for high p_S), on the env's views, executed by the arm. So this script runs that exact pipeline on
 scenes of a **training-distribution** env (procedural objects by default; never the YCB test objects): reset
 (the 2 fixed initial views), the ``ebm`` policy's ranked grasps, execution; it keeps the executed row's
-logits and outcome (Invalid trials, where no row was executed, are skipped), fits T by the outcomes'
-negative log-likelihood, and writes the model with that temperature and a ``meta`` note saying how it was
-fitted. Every trial is appended to ``--jsonl``; a rerun with the same file resumes.
+logits (before any temperature) and outcome (Invalid trials, where no row was executed, are skipped), fits
+the **calibration temperature** T_cal by the outcomes' negative log-likelihood, and writes the model with
+``meta["calibration_temperature"] = T_cal``: the policy then reports (and ranks by) p_S at T_cal, while its
+Langevin sampling keeps the energy's own temperature (calibration does not blur the samples). ``--apply-to``
+writes T_cal onto another file with the same weights (e.g. one whose energy temperature was fitted on the
+val split). Every trial is appended to ``--jsonl``; a rerun with the same file resumes (and only refits).
 
     python -m benchmarks.calibrate_ebm --model assets/models/ebm_uncalibrated.pt --trials 60 --out assets/models/ebm.pt
 """
@@ -16,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 
@@ -35,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
     from policies.grasping.ebm.calibration import ece, fit_temperature, probabilities
     from policies.grasping.ebm.checkpoint import read_checkpoint, save_checkpoint
     from policies.grasping.ebm.losses import sigma_of
-    from policies.grasping.ebm.policy import EBMGraspPolicy
+    from policies.grasping.ebm.policy import EBMGraspPolicy, load_model
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default="assets/models/ebm_uncalibrated.pt", help="the model to calibrate (its temperature is replaced)")
@@ -44,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=5000, help="first env seed (disjoint from the benchmark's)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--jsonl", default="results/calibration/trials.jsonl")
+    ap.add_argument("--apply-to", default=None, help="write T_cal onto this model file's weights and energy (default: --model)")
     ap.add_argument("--out", required=True, help="the calibrated model file to write")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
@@ -92,18 +95,21 @@ def main(argv: list[str] | None = None) -> int:
     t_old = float(model.temperature.detach())
     t_new = fit_temperature(logits, y)
     before, after = probabilities(logits, t_old), probabilities(logits, t_new)
-    state = read_checkpoint(a.model)
-    with torch.no_grad():
-        model.log_temperature.fill_(math.log(t_new))
+    base = a.apply_to or a.model
+    state = read_checkpoint(base)
+    target = load_model(base)
+    if any(not torch.equal(x, y_) for (k, x), y_ in zip(target.net.state_dict().items(), model.net.state_dict().values())):
+        raise SystemExit(f"--apply-to {base}: its weights differ from {a.model}'s, whose logits were fitted")
     meta = dict(state.get("meta") or {})
-    meta.update(temperature=t_new, temperature_before_bullet_fit=t_old,
-                temperature_source=(f"fitted by NLL on {len(used)} top-ranked grasps executed by the arm in {a.env} "
-                                    f"(seeds {a.seed}-{a.seed + a.trials - 1}; success rate {y.mean():.2f}); "
-                                    f"benchmarks/calibrate_ebm.py"))
-    save_checkpoint(a.out, model, state["network_config"], state["step"], meta=meta)
+    meta.update(calibration_temperature=t_new,
+                calibration_source=(f"fitted by NLL on {len(used)} top-ranked grasps executed by the arm in {a.env} "
+                                    f"(seeds {a.seed}-{a.seed + a.trials - 1}, sampled by {a.model} at T={t_old:.3f}; "
+                                    f"success rate {y.mean():.2f}); benchmarks/calibrate_ebm.py"))
+    save_checkpoint(a.out, target, state["network_config"], state["step"], meta=meta)
     print(f"{len(used)} executed grasps of {a.trials} trials, success rate {y.mean():.2f}; "
-          f"T {t_old:.3f} -> {t_new:.3f}; on these grasps: mean p_S {before.mean():.2f} -> {after.mean():.2f}, "
-          f"ECE {ece(before, y):.3f} -> {ece(after, y):.3f}; wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
+          f"T_cal = {t_new:.3f} (energy temperature of {base}: {float(target.temperature.detach()):.3f}); on these grasps: "
+          f"mean p_S {before.mean():.2f} -> {after.mean():.2f}, ECE {ece(before, y):.3f} -> {ece(after, y):.3f}; "
+          f"wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
     return 0
 
 

@@ -320,3 +320,36 @@ def test_the_shipped_model_loads_and_grasps_a_real_ycb_target():
     finally:
         env.close()
     assert np.isfinite(rows).all() and ((p > 0) & (p < 1)).all() and np.all(np.diff(p) <= 1e-12)
+
+
+def test_calibration_temperature_changes_reported_probabilities_not_the_energy(tmp_path):
+    from dataclasses import asdict
+
+    from activegrasp_env.point_sets import model_input_points
+    from policies.grasping.ebm.policy import EBMGraspPolicy, load_model
+
+    torch.manual_seed(0)
+    model = GraspEnergyModel(SMALL_NET)
+    with torch.no_grad():
+        model.log_temperature.fill_(-0.5)
+    save_checkpoint(tmp_path / "cal.pt", model, asdict(SMALL_NET), 1, meta={"calibration_temperature": 2.0})
+    save_checkpoint(tmp_path / "plain.pt", model, asdict(SMALL_NET), 1, meta={})
+    cal, plain = load_model(tmp_path / "cal.pt"), load_model(tmp_path / "plain.pt")
+    assert cal.calibration_temperature == 2.0 and plain.calibration_temperature is None
+    rng = np.random.default_rng(0)
+    pts = model_input_points(rng.normal(size=(200, 3)) * 0.02 + [0.5, 0, 0.05], rng.normal(size=(300, 3)) * 0.1 + [0.5, 0, 0])
+    scene = cal.encode(torch.as_tensor(pts, dtype=torch.float32)[None])
+    T = torch.eye(4).repeat(1, 5, 1, 1)
+    T[..., :3, 3] = torch.as_tensor(pts[:5, :3], dtype=torch.float32)
+    w = torch.full((1, 5), 0.08)
+    e_cal, e_plain = cal.energies(scene, T, w, 0.01)[0], plain.energies(scene, T, w, 0.01)[0]
+    assert torch.equal(e_cal, e_plain)  # sampling sees the same energy
+    a = cal.net.logits(scene, T, w, 0.01) / 2.0
+    want = a[..., 0] - torch.logsumexp(torch.cat([a, torch.full_like(a[..., :1], float(np.log(2.0)))], -1), -1)
+    torch.testing.assert_close(cal.calibrated_log_probs(scene, T, w, 0.01)[0], want)
+    rows = np.c_[pts[:5, :3], np.tile([0, 0, 0, 1.0], (5, 1)), np.full(5, 0.08)]
+    p_cal, p_plain = EBMGraspPolicy(cal).score(pts, rows), EBMGraspPolicy(plain).score(pts, rows)
+    assert not np.allclose(p_cal, p_plain)
+    save_checkpoint(tmp_path / "bad.pt", model, asdict(SMALL_NET), 1, meta={"calibration_temperature": -1})
+    with pytest.raises(ValueError, match="calibration_temperature must be a positive number"):
+        load_model(tmp_path / "bad.pt")

@@ -71,8 +71,10 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
     t1 = time.perf_counter()
     scene = model.encode(pts[None])
     width = torch.full(T.shape[:2], cfg.sampler.width)
-    log_ps, _ = model.log_probs(scene, T, width, float(sigma_of(cfg.sampler.k_min)))
-    p_s = log_ps.exp()[0]
+    sigma = float(sigma_of(cfg.sampler.k_min))
+    log_ps, _ = model.log_probs(scene, T, width, sigma)  # the energy the grasps were sampled from
+    calibrated = getattr(model, "calibrated_log_probs", None)
+    p_s = calibrated(scene, T, width, sigma)[0].exp()[0] if calibrated else log_ps.exp()[0]  # the reported p_S
     h = bernoulli_entropy(p_s)
     (grad,) = torch.autograd.grad(entropy_gradient_objective(h, -log_ps[0]), means)
     t2 = time.perf_counter()

@@ -78,4 +78,4 @@ def fit_temperature(logits: torch.Tensor, success: np.ndarray, steps: int = 200)
         return loss
 
     opt.step(closure)
-    return float(log_t.exp())
+    return float(log_t.detach().exp())

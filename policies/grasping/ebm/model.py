@@ -28,6 +28,9 @@ class GraspEnergyModel(nn.Module):
         self.log_temperature = nn.Parameter(torch.zeros(()), requires_grad=learn_temperature)
         self.dual = dual
         """False: one energy only (E_S), trained on successes alone (the SE(3)-DiffusionFields ablation)."""
+        self.calibration_temperature: float | None = None
+        """If set, the temperature of the *reported* probabilities (:meth:`calibrated_log_probs`), fitted on
+        executed grasps (``benchmarks/calibrate_ebm.py``); the energy (sampling) keeps ``temperature``."""
 
     @property
     def temperature(self) -> torch.Tensor:
@@ -39,6 +42,14 @@ class GraspEnergyModel(nn.Module):
     def log_probs(self, scene: dict, T: torch.Tensor, width: torch.Tensor, sigma) -> tuple[torch.Tensor, torch.Tensor]:
         """(log p_S, log p_F), each (B, G)."""
         a = self.net.logits(scene, T, width, sigma) / self.temperature
+        z = torch.logsumexp(torch.cat([a, torch.full_like(a[..., :1], float(torch.log(torch.tensor(TWO))))], -1), -1)
+        return a[..., 0] - z, a[..., 1] - z
+
+    def calibrated_log_probs(self, scene: dict, T: torch.Tensor, width: torch.Tensor, sigma) -> tuple[torch.Tensor, torch.Tensor]:
+        """(log p_S, log p_F) at the calibration temperature when one is set, else :meth:`log_probs`."""
+        if self.calibration_temperature is None:
+            return self.log_probs(scene, T, width, sigma)
+        a = self.net.logits(scene, T, width, sigma) / self.calibration_temperature
         z = torch.logsumexp(torch.cat([a, torch.full_like(a[..., :1], float(torch.log(torch.tensor(TWO))))], -1), -1)
         return a[..., 0] - z, a[..., 1] - z
 

@@ -42,6 +42,11 @@ def load_model(path: str | os.PathLike = DEFAULT_CHECKPOINT) -> GraspEnergyModel
         model.load_state_dict(state["model"])
     except RuntimeError as e:
         raise ValueError(f"{path}: weights do not fit the network {cfg_dict} ({e})") from e
+    cal = meta.get("calibration_temperature")
+    if cal is not None:
+        if not (isinstance(cal, (int, float)) and cal > 0):
+            raise ValueError(f"{path}: calibration_temperature must be a positive number, got {cal!r}")
+        model.calibration_temperature = float(cal)
     return model.eval()
 
 
@@ -74,13 +79,14 @@ class EBMGraspPolicy(GraspPolicy):
 
     @torch.no_grad()
     def score(self, points: np.ndarray, grasps: np.ndarray) -> np.ndarray:
-        """p_S (G,) of grasp rows (G, 8) in a scene of model input points (1024, 4), at the smallest noise level."""
+        """p_S (G,) of grasp rows (G, 8) in a scene of model input points (1024, 4), at the smallest noise level
+        (the calibrated probability when the model has a calibration temperature)."""
         from .losses import sigma_of
 
         pts = torch.as_tensor(np.asarray(points, np.float32))[None]
         T, w = se3.rows_to_poses(torch.as_tensor(np.asarray(grasps, np.float32))[None])
         scene = self.model.encode(pts)
-        return self.model.probabilities(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].numpy()
+        return self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp().numpy()
 
     def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4)."""
@@ -100,7 +106,7 @@ class EBMGraspPolicy(GraspPolicy):
             t2 = time.perf_counter()
             with torch.no_grad():
                 w = torch.full(T.shape[:2], self.sampler.width)
-                p = self.model.probabilities(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0]
+                p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
             order = torch.argsort(p, descending=True, stable=True)[:max_grasps]
             out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
