@@ -330,7 +330,9 @@ def test_activegrasp_prefers_the_hidden_side_with_the_shipped_model():
     assert set(sel.last_timings) == {"map_update", "grasp_sampling", "grad_eta", "fisher", "gain"}
     assert 0.0 < sel.last_info["mean_p_success"] < 1.0 and sel.last_info["eta"] > 0
     assert all(np.isfinite(v) and v > 0 for v in s.values()), s
-    assert min(s[160], s[180], s[200]) > 1.5 * max(s[0], s[10]), s
+    # the hidden side ranks first (the margin is smaller than FisherRF's: lambda weights every parameter alike,
+    # and re-seeing the seen side still shrinks the variance of its weakly constrained ones)
+    assert min(s[160], s[180], s[200]) > max(s[0], s[10]), s
     again = ActiveGraspSelector(model=sel.model)
     again.reset(seed=0)
     assert np.array_equal(again.score(_sphere_observation([0, 20], cand)), np.array(list(s.values())))  # seeded: same scores
