@@ -53,7 +53,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--top", type=int, default=16)
     ap.add_argument("--val", default=None, help="also score the val split (held-out objects) of this training dataset")
     ap.add_argument("--out", default=None, help="write the table as JSON here too")
+    ap.add_argument("--from-json", default=None, help="only print the table of an earlier --out file")
     args = ap.parse_args(argv)
+    if args.from_json:
+        print(table(json.loads(Path(args.from_json).read_text())))
+        return 0
     ds = GraspDataset(args.data, "test")
     n = min(args.scenes, len(ds))
     rows = []
@@ -94,18 +98,32 @@ def main(argv: list[str] | None = None) -> int:
         row["seconds"] = round(time.perf_counter() - t0, 1)
         rows.append(row)
         print(json.dumps(row))
-    print("\n| model | AP | ECE | acc. t (cm) | acc. r (deg) | rec. t (cm) | rec. r (deg) | ECE(Bullet) | SR (Bullet) |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['model']} | {r['AP']:.3f} | {r['ECE']:.3f} | {r['acc_t_cm']:.2f} | {r['acc_r_deg']:.1f} | "
-              f"{r['rec_t_cm']:.2f} | {r['rec_r_deg']:.1f} | {r['ece_bullet']:.3f} | {r['sr_bullet']:.2f} ({r['trials']}) |")
+    print("\n" + table(rows))
     if args.out:
         Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
     return 0
 
 
+def table(rows: list[dict]) -> str:
+    """The Markdown table (the paper's Tab. 3 layout, plus the val split's AP / ECE when measured)."""
+    val = any("val_AP" in r for r in rows)
+    head = "| model | AP | ECE | acc. t (cm) | acc. r (deg) | rec. t (cm) | rec. r (deg) | ECE(Bullet) | SR (Bullet) |"
+    head += " val AP | val ECE |" if val else ""
+    out = [head, "|" + "---|" * (head.count("|") - 1)]
+    for r in rows:
+        bullet = (f"{r['ece_bullet']:.3f} | {r['sr_bullet']:.2f} ({r['trials']})" if r.get("trials") else "- | -")
+        line = (f"| {r['model']} | {r['AP']:.3f} | {r['ECE']:.3f} | {r['acc_t_cm']:.2f} | {r['acc_r_deg']:.1f} | "
+                f"{r['rec_t_cm']:.2f} | {r['rec_r_deg']:.1f} | {bullet} |")
+        if val:
+            line += f" {r['val_AP']:.3f} | {r['val_ECE']:.3f} |" if "val_AP" in r else " - | - |"
+        out.append(line)
+    return "\n".join(out)
+
+
 def _bullet(policy, ds, n: int, top: int) -> dict:
     """ECE(Bullet): execute the ranked samples of ``n`` test scenes with the arm; p_S of the executed row vs outcome."""
+    if n <= 0:
+        return {"ece_bullet": float("nan"), "sr_bullet": float("nan"), "trials": 0}
     from activegrasp_env.config import WorldConfig
     from activegrasp_env.scene import Scene
     from activegrasp_env.world import World
