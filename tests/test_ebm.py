@@ -287,10 +287,14 @@ def test_export_writes_a_loadable_model_without_optimiser_state(tmp_path):
     cfg = TrainConfig(network=SMALL_NET, scenes_per_step=2, grasps_per_scene=4, sdf_points=16, checkpoint_every=1, log_every=1)
     train(data, tmp_path / "run", cfg, steps=2, progress=False)
     train(data, tmp_path / "run", cfg, steps=3, progress=False)  # a resumed run: log.csv's seconds restart
-    rows = [r.split(",") for r in (tmp_path / "run" / "log.csv").read_text().strip().splitlines()[1:]]
-    secs = [float(r[1]) for r in rows]
-    assert abs(run_wall_seconds(tmp_path / "run") - (secs[1] + secs[2])) < 1e-9
+    first = torch.load(tmp_path / "run" / "checkpoint.pt", weights_only=True)
+    wall = first["train_wall_s"]
+    assert wall > 0  # the trainer's own count, kept across the resume
+    (tmp_path / "old").mkdir()  # a run without it: the wall time comes from log.csv (seconds restart at a resume)
+    (tmp_path / "old" / "log.csv").write_text("step,seconds\n20,10.0\n40,20.5\n60,4.0\n80,8.0\n")
+    assert run_wall_seconds(tmp_path / "old") == 28.5
     meta = export(tmp_path / "run", tmp_path / "m.pt", "trained")
+    assert meta["train_wall_s"] == round(wall, 1)
     state = torch.load(tmp_path / "m.pt", weights_only=True)
     assert "optimizer" not in state and "torch_rng" not in state and state["step"] == 3
     assert meta["temperature_source"] == "learned in training" and meta["train"]["seed"] == 0

@@ -24,7 +24,8 @@ TEMPERATURES = ("trained", "val-fit")
 
 
 def run_wall_seconds(run: Path) -> float:
-    """Total training wall time of a run from its ``log.csv`` (its ``seconds`` column restarts on every resume)."""
+    """Total training wall time of a run from its ``log.csv``, for checkpoints older than ``train_wall_s`` (the
+    ``seconds`` column restarts on every resume; a resume is seen where it decreases)."""
     total, last = 0.0, 0.0
     with open(run / "log.csv", newline="") as f:
         for row in csv.DictReader(f):
@@ -47,7 +48,9 @@ def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "t
     state = read_checkpoint(ck)
     model = load_model(ck)
     meta = dict(state.get("meta") or {})
-    meta.update(step=int(state["step"]), train_wall_s=round(run_wall_seconds(run), 1), source=str(ck),
+    wall = state.get("train_wall_s")  # kept by the trainer across resumes; older runs: from log.csv
+    wall = float(wall) if isinstance(wall, (int, float)) else run_wall_seconds(run)
+    meta.update(step=int(state["step"]), train_wall_s=round(wall, 1), source=str(ck),
                 temperature_trained=float(model.temperature.detach()))
     if temperature == "val-fit":
         from ..dataset import GraspDataset

@@ -11,7 +11,7 @@ grasps (with replacement when a scene has fewer). Losses:
 * SDF: L1 on the scene's SDF samples;
 
 total = (L+ + L-) / 2 + ``ap_weight`` L_ap + ``sdf_weight`` L_sdf, Adam. Checkpoints (model, optimiser, step,
-RNG state) are written atomically every ``checkpoint_every`` steps and at the end; a rerun with the same
+RNG state, training wall time over all sittings) are written atomically every ``checkpoint_every`` steps and at the end; a rerun with the same
 ``--out`` resumes from the last one. ``log.csv`` gets one row per ``log_every`` steps.
 """
 from __future__ import annotations
@@ -156,10 +156,12 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
     ck = out / "checkpoint.pt"
     step, rng, gen = 0, np.random.default_rng(cfg.seed), torch.Generator().manual_seed(cfg.seed)
     (out / "config.json").write_text(json.dumps({"train": asdict(cfg), "data": str(data)}, indent=1) + "\n")
+    prior_wall = 0.0
     if ck.exists():
         state = load_checkpoint(ck, model, expect_config=asdict(cfg.network))
         opt.load_state_dict(state["optimizer"])
         step = int(state["step"])
+        prior_wall = float(state.get("train_wall_s", 0.0))
         rng.bit_generator.state = json.loads(state["numpy_rng"])
         gen.set_state(state["torch_rng"])
     log_path = out / "log.csv"
@@ -172,7 +174,8 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
     bar = tqdm(total=steps, initial=step, desc="ebm", unit="step", disable=not progress, dynamic_ncols=True)
 
     def save() -> None:
-        save_checkpoint(ck, model, asdict(cfg.network), step, optimizer=opt.state_dict(),
+        save_checkpoint(ck, model, asdict(cfg.network), step, train_wall_s=prior_wall + time.perf_counter() - t0,
+                        optimizer=opt.state_dict(),
                         numpy_rng=json.dumps(rng.bit_generator.state), torch_rng=gen.get_state(),
                         meta={"train": asdict(cfg), "data": str(data), "train_scenes": len(ds)})
 
