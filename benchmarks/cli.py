@@ -11,6 +11,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
     activegrasp train export --run RUN --out assets/models/ebm.pt         # ship a trained model
+    activegrasp train rl --env ActiveGrasp-Procedural-v0 --steps N --out RUN  # an RL view-selection agent
     activegrasp objects procedural-list       # regenerate the procedural object list
 
 Modules are imported only when their subcommand runs, so ``activegrasp --help`` is instant.
@@ -47,6 +48,8 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
     "train": {
         "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),
         "export": ("policies.grasping.ebm.export", "export a training run as a shippable model file"),
+        "rl": ("policies.rl.training", "train a MaskablePPO view-selection agent (resumable)"),
+        "rl-curve": ("policies.rl.curve", "the learning curve PNG of an RL run"),
     },
     "objects": {
         "procedural-list": ("activegrasp_env.objects.procedural_list", "regenerate the procedural object list"),

@@ -42,19 +42,36 @@ def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
     return c - h, c + h
 
 
+def parse_schedule(text: str):
+    """``"12x2+4"`` -> SamplerConfig(levels=12, steps_per_level=2, refine_steps=4) (the other fields default)."""
+    from policies.grasping.ebm.sampler import SamplerConfig
+
+    import re
+
+    m = re.fullmatch(r"\s*(\d+)\s*x\s*(\d+)\s*\+\s*(\d+)\s*", text)
+    if not m or int(m[1]) < 1 or int(m[2]) < 1:
+        raise ValueError(f"sampler schedule {text!r}: expected LEVELSxSTEPS+REFINE with LEVELS, STEPS >= 1, e.g. 12x2+4")
+    return SamplerConfig(levels=int(m[1]), steps_per_level=int(m[2]), refine_steps=int(m[3]))
+
+
 def make_policy(spec: str):
-    """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint)."""
+    """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint); an EBM spec
+    may end in ``@LEVELSxSTEPS+REFINE`` for another Langevin schedule (``ebm@12x2+4``, ``mine=run/ckpt.pt@8x2+3``)."""
     from policies.grasping.antipodal import AntipodalGraspPolicy
     from policies.grasping.ebm.policy import EBMGraspPolicy
 
+    spec, _, schedule = spec.partition("@")
+    sampler = parse_schedule(schedule) if schedule else None
     name, _, path = spec.partition("=")
+    label = f"{name}@{schedule}" if schedule else name
     if path:
-        return name, EBMGraspPolicy(path)
-    if name == "antipodal":
+        return label, EBMGraspPolicy(path, sampler=sampler)
+    if name == "antipodal" and not schedule:
         return name, AntipodalGraspPolicy()
     if name == "ebm":
-        return name, EBMGraspPolicy()
-    raise ValueError(f"unknown policy {spec!r}: use 'antipodal', 'ebm' or NAME=CHECKPOINT.pt")
+        return label, EBMGraspPolicy(sampler=sampler)
+    raise ValueError(f"unknown policy {spec!r}: use 'antipodal', 'ebm', NAME=CHECKPOINT.pt, the EBM ones optionally "
+                     "with @LEVELSxSTEPS+REFINE")
 
 
 def trials(setting: str, n: int, seed: int, names: list[str]):

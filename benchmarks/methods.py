@@ -1,7 +1,8 @@
 """Benchmark methods: ``"<view selector>+<grasp policy>"`` strings, e.g. ``random+antipodal`` or ``fisherrf+ebm``.
 
 The selector part is a name of :mod:`policies.views.registry` (``random``, ``fisherrf``, ``breyer``,
-``activegrasp``), an alias below, or a class by import path ``package.module:Class``; the grasp part is a
+``activegrasp``), a trained RL agent ``rl:<run dir>`` (``activegrasp train rl``), an alias below, or a class
+by import path ``package.module:Class``; the grasp part is a
 name of :mod:`policies.grasping.registry` (``antipodal``, ``ebm``, ``ebm-uncalibrated``) or an import path.
 
 =================  =========================================================================================
@@ -83,6 +84,8 @@ def parse_method(spec: str, check_files: bool = True) -> Method:
             selector_class(sel)
         except (SelectorNotFoundError, TypeError) as e:
             raise MethodError(f"method {spec!r}: {e}") from None
+        except FileNotFoundError as e:  # rl:<run dir> without an agent
+            raise FileNotFoundError(f"method {spec!r}: {e}") from None
     elif sel not in selector_names():
         raise MethodError(f"method {spec!r}: unknown view selector {sel!r}{_hint(sel, selector_names())}; allowed: "
                           f"{selector_names()}, or a class by import path 'package.module:Class'")

@@ -69,6 +69,108 @@ def area_downsample(img: np.ndarray, size: int, _cache: dict = {}) -> np.ndarray
     return np.moveaxis(np.tensordot(mw, rows, axes=([1], [1])), 0, 1)  # (S, S, ...)
 
 
+def observation_space(num_candidates: int, num_slots: int, view_budget: int, image_size: int,
+                      channels: Sequence[str]) -> spaces.Dict:
+    """The wrapper's observation space (see the module docstring); also what a saved agent is rebuilt with."""
+    k, v, s = int(num_candidates), int(num_slots), int(image_size)
+    c = sum(CHANNELS[name] for name in channels) * v
+    return spaces.Dict(
+        {
+            "image": spaces.Box(0, 255, (s, s, c), np.uint8),
+            "candidate_positions": spaces.Box(-POSITION_BOUND, POSITION_BOUND, (k * 3,), np.float32),
+            "candidate_mask": spaces.Box(0.0, 1.0, (k,), np.float32),
+            "view_positions": spaces.Box(-POSITION_BOUND, POSITION_BOUND, (v * 3,), np.float32),
+            "view_valid": spaces.Box(0.0, 1.0, (v,), np.float32),
+            "views_left": spaces.Discrete(int(view_budget) + 1),
+        }
+    )
+
+
+def centroid_from_candidates(candidate_poses: np.ndarray) -> np.ndarray:
+    """The point every candidate camera looks at (least squares over their optical axes, camera z).
+
+    The env builds the candidates around its target-centroid estimate (``info["centroid_estimate"]``), so this
+    recovers that estimate from the observation alone (to ~1e-12 m): what a view selector, which sees no
+    ``info``, uses to put the candidates in the wrapper's frame."""
+    T = np.asarray(candidate_poses, dtype=np.float64)
+    p, d = T[:, :3, 3], T[:, :3, 2]
+    d = d / np.linalg.norm(d, axis=1, keepdims=True)
+    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]  # projectors onto each axis' normal plane
+    return np.linalg.solve(P.sum(0), (P @ p[:, :, None]).sum(0)[:, 0])
+
+
+class ObservationEncoder:
+    """Raw env observations -> the wrapper's observations (one episode at a time; views are only appended, so
+    each new slot is encoded once). Shared by :class:`ViewSelectionEnv` and the RL view selector
+    (:mod:`policies.views.rl`), so an agent sees the same numbers in training and in the benchmark."""
+
+    def __init__(self, num_slots: int, image_size: int = 64, channels: Sequence[str] = ("rgb", "depth", "mask"),
+                 depth_range: tuple[float, float] = (0.1, 1.2)):
+        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or image_size < 1:
+            raise ValueError(f"image_size must be a positive integer, got {image_size!r}")
+        channels = tuple(channels)
+        if not channels or any(c not in CHANNELS for c in channels) or len(set(channels)) != len(channels):
+            raise ValueError(f"channels must be distinct names from {tuple(CHANNELS)}, got {channels}")
+        lo, hi = (float(v) for v in depth_range)
+        if not 0.0 <= lo < hi:
+            raise ValueError(f"depth_range must satisfy 0 <= lo < hi, got {depth_range}")
+        self.num_slots, self.image_size, self.channels, self.depth_range = int(num_slots), int(image_size), channels, (lo, hi)
+        self.per_slot = sum(CHANNELS[n] for n in channels)
+        self._image = np.zeros((self.image_size, self.image_size, self.per_slot * self.num_slots), np.uint8)
+        self._slots_encoded = 0
+        self.centroid = np.zeros(3)
+
+    def reset(self, centroid: np.ndarray) -> None:
+        """Start an episode whose candidates are centred on ``centroid`` (the env's estimate)."""
+        self.centroid = np.asarray(centroid, dtype=np.float64)
+        self._image[:] = 0
+        self._slots_encoded = 0
+
+    def encode_slot(self, raw: dict, i: int) -> np.ndarray:
+        """(S, S, per_slot) uint8 planes of view slot ``i``."""
+        planes = []
+        for name in self.channels:
+            if name == "rgb":
+                planes.append(np.clip(np.rint(area_downsample(raw["rgb"][i], self.image_size)), 0, 255))
+            elif name == "mask":
+                planes.append(np.rint(255.0 * area_downsample(raw["mask"][i].astype(bool), self.image_size))[..., None])
+            else:
+                d = np.asarray(raw["depth"][i], dtype=np.float64)
+                valid = (d > 0) & np.isfinite(d)
+                frac = area_downsample(valid, self.image_size)
+                total = area_downsample(np.where(valid, d, 0.0), self.image_size)
+                mean = np.divide(total, frac, out=np.zeros_like(total), where=frac > 0)
+                lo, hi = self.depth_range
+                q = 1.0 + np.rint(254.0 * (np.clip(mean, lo, hi) - lo) / (hi - lo))
+                planes.append(np.where(frac >= 0.5, q, 0.0)[..., None])
+        return np.concatenate(planes, axis=-1).astype(np.uint8)
+
+    def encode(self, raw: dict) -> dict:
+        """The wrapper observation of a raw env observation of the current episode."""
+        valid = np.asarray(raw["view_valid"], dtype=bool)
+        if len(valid) != self.num_slots:
+            raise ValueError(f"the observation has {len(valid)} view slots, this encoder {self.num_slots} "
+                             "(num_initial_views + view_budget must match the ones it was built for)")
+        per = self.per_slot
+        for i in range(self._slots_encoded, self.num_slots):  # views only ever get appended: encode new slots once
+            if not valid[i]:
+                break
+            self._image[..., i * per : (i + 1) * per] = self.encode_slot(raw, i)
+            self._slots_encoded = i + 1
+        c = self.centroid
+        cand = np.asarray(raw["candidate_poses"])[:, :3, 3] - c
+        views = np.where(valid[:, None], np.asarray(raw["camera_poses"])[:, :3, 3] - c, 0.0)
+        b = POSITION_BOUND
+        return {
+            "image": self._image.copy(),
+            "candidate_positions": np.clip(cand, -b, b).astype(np.float32).ravel(),
+            "candidate_mask": np.asarray(raw["candidate_mask"], dtype=np.float32),
+            "view_positions": np.clip(views, -b, b).astype(np.float32).ravel(),
+            "view_valid": valid.astype(np.float32),
+            "views_left": int(raw["views_left"]),
+        }
+
+
 def _default_grasp_policy() -> GraspPolicy:
     from policies.grasping.antipodal import AntipodalGraspPolicy  # lazy: scipy etc. only when needed
 
@@ -111,6 +213,10 @@ class ViewSelectionEnv(gym.Wrapper):
     record_actions:
         If True, every action the wrapper receives is appended to ``action_log`` as
         ``(action, was_allowed_by_mask)``.
+    early_grasp:
+        If True (default) "grasp now" is allowed at every step; if False the mask allows it only once the
+        view budget is spent (or no candidate is left), so an agent always takes the full budget, as the
+        benchmark's protocols and every hand-made selector do (``activegrasp train rl`` trains that way).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -125,31 +231,26 @@ class ViewSelectionEnv(gym.Wrapper):
         scenes: Sequence[Any] | None = None,
         strict_masks: bool = False,
         record_actions: bool = False,
+        early_grasp: bool = True,
     ):
         super().__init__(env)
         base = env.unwrapped
         for attr in ("protocol", "view_budget", "max_grasps", "num_slots"):
             if not hasattr(base, attr):
                 raise TypeError(f"ViewSelectionEnv wraps an ActiveGraspEnv; {type(base).__name__} has no {attr!r}")
-        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or image_size < 1:
-            raise ValueError(f"image_size must be a positive integer, got {image_size!r}")
-        channels = tuple(channels)
-        if not channels or any(c not in CHANNELS for c in channels) or len(set(channels)) != len(channels):
-            raise ValueError(f"channels must be distinct names from {tuple(CHANNELS)}, got {channels}")
-        lo, hi = (float(v) for v in depth_range)
-        if not 0.0 <= lo < hi:
-            raise ValueError(f"depth_range must satisfy 0 <= lo < hi, got {depth_range}")
+        self.encoder = ObservationEncoder(int(base.num_slots), image_size, channels, depth_range)
         self.grasp_policy = grasp_policy if grasp_policy is not None else _default_grasp_policy()
         if not callable(self.grasp_policy):
             raise TypeError("grasp_policy must be callable: policy(views, max_grasps, seed) -> (max_grasps, 8)")
-        self.image_size = int(image_size)
-        self.channels = channels
-        self.depth_range = (lo, hi)
+        self.image_size = self.encoder.image_size
+        self.channels = self.encoder.channels
+        self.depth_range = self.encoder.depth_range
         self.scenes = list(scenes) if scenes is not None else None
         if self.scenes is not None and not self.scenes:
             raise ValueError("scenes must not be empty (pass None to generate a scene per episode)")
         self.strict_masks = bool(strict_masks)
         self.record_actions = bool(record_actions)
+        self.early_grasp = bool(early_grasp)
         self.action_log: list[tuple[int, bool]] = []
 
         self.num_candidates = int(base.protocol.num_candidates)
@@ -157,23 +258,10 @@ class ViewSelectionEnv(gym.Wrapper):
         self.view_budget = int(base.view_budget)
         self.max_grasps = int(base.max_grasps)
         self.num_slots = int(base.num_slots)
-        k, v, s = self.num_candidates, self.num_slots, self.image_size
-        c = sum(CHANNELS[name] for name in channels) * v
-        self.action_space = spaces.Discrete(k + 1)
-        self.observation_space = spaces.Dict(
-            {
-                "image": spaces.Box(0, 255, (s, s, c), np.uint8),
-                "candidate_positions": spaces.Box(-POSITION_BOUND, POSITION_BOUND, (k * 3,), np.float32),
-                "candidate_mask": spaces.Box(0.0, 1.0, (k,), np.float32),
-                "view_positions": spaces.Box(-POSITION_BOUND, POSITION_BOUND, (v * 3,), np.float32),
-                "view_valid": spaces.Box(0.0, 1.0, (v,), np.float32),
-                "views_left": spaces.Discrete(self.view_budget + 1),
-            }
-        )
+        self.action_space = spaces.Discrete(self.num_candidates + 1)
+        self.observation_space = observation_space(self.num_candidates, self.num_slots, self.view_budget,
+                                                   self.image_size, self.channels)
         self._raw: dict | None = None
-        self._centroid = np.zeros(3)
-        self._image = np.zeros((s, s, c), np.uint8)
-        self._slots_encoded = 0
         self._done = True
         self._scene_rng = np.random.default_rng()
         self._policy_rng = np.random.default_rng()
@@ -196,9 +284,7 @@ class ViewSelectionEnv(gym.Wrapper):
             options["scene"] = self.scenes[self._scene_order.pop(0)]
         raw, info = self.env.reset(seed=seed, options=options or None)
         self._policy_seed = int(self._policy_rng.integers(2**31 - 1))
-        self._centroid = np.asarray(info["centroid_estimate"], dtype=np.float64)
-        self._image[:] = 0
-        self._slots_encoded = 0
+        self.encoder.reset(info["centroid_estimate"])
         self._done = False
         return self._encode(raw), info
 
@@ -237,9 +323,13 @@ class ViewSelectionEnv(gym.Wrapper):
         m[self.grasp_action] = True
         if self._raw is not None and not self._done and self._raw["views_left"] > 0:
             m[: self.num_candidates] = np.asarray(self._raw["candidate_mask"], dtype=bool)
+            if not self.early_grasp and m[: self.num_candidates].any():
+                m[self.grasp_action] = False
         return m
 
     def _why_masked(self, a: int) -> str:
+        if a == self.grasp_action:
+            return "early_grasp=False: the grasp action waits until the view budget is spent"
         if self._raw["views_left"] <= 0:
             return f"the view budget ({self.view_budget}) is spent: only the grasp action {self.grasp_action} is allowed"
         return f"candidate {a} is unreachable or already visited"
@@ -263,42 +353,39 @@ class ViewSelectionEnv(gym.Wrapper):
         """The views of the last observation, as the grasp policy takes them (observations only)."""
         return views_from_observation(self._raw)
 
-    def _encode_slot(self, raw: dict, i: int) -> np.ndarray:
-        planes = []
-        for name in self.channels:
-            if name == "rgb":
-                planes.append(np.clip(np.rint(area_downsample(raw["rgb"][i], self.image_size)), 0, 255))
-            elif name == "mask":
-                planes.append(np.rint(255.0 * area_downsample(raw["mask"][i].astype(bool), self.image_size))[..., None])
-            else:
-                d = np.asarray(raw["depth"][i], dtype=np.float64)
-                valid = (d > 0) & np.isfinite(d)
-                frac = area_downsample(valid, self.image_size)
-                total = area_downsample(np.where(valid, d, 0.0), self.image_size)
-                mean = np.divide(total, frac, out=np.zeros_like(total), where=frac > 0)
-                lo, hi = self.depth_range
-                q = 1.0 + np.rint(254.0 * (np.clip(mean, lo, hi) - lo) / (hi - lo))
-                planes.append(np.where(frac >= 0.5, q, 0.0)[..., None])
-        return np.concatenate(planes, axis=-1).astype(np.uint8)
-
     def _encode(self, raw: dict) -> dict:
         self._raw = raw
-        per = sum(CHANNELS[n] for n in self.channels)
-        valid = np.asarray(raw["view_valid"], dtype=bool)
-        for i in range(self._slots_encoded, self.num_slots):  # views only ever get appended: encode new slots once
-            if not valid[i]:
-                break
-            self._image[..., i * per : (i + 1) * per] = self._encode_slot(raw, i)
-            self._slots_encoded = i + 1
-        c = self._centroid
-        cand = np.asarray(raw["candidate_poses"])[:, :3, 3] - c
-        views = np.where(valid[:, None], np.asarray(raw["camera_poses"])[:, :3, 3] - c, 0.0)
-        b = POSITION_BOUND
-        return {
-            "image": self._image.copy(),
-            "candidate_positions": np.clip(cand, -b, b).astype(np.float32).ravel(),
-            "candidate_mask": np.asarray(raw["candidate_mask"], dtype=np.float32),
-            "view_positions": np.clip(views, -b, b).astype(np.float32).ravel(),
-            "view_valid": valid.astype(np.float32),
-            "views_left": int(raw["views_left"]),
-        }
+        return self.encoder.encode(raw)
+
+
+WRAPPER_KEYS = ("grasp_policy", "image_size", "channels", "depth_range", "scenes", "strict_masks", "record_actions",
+                "early_grasp")
+"""Keyword arguments of :func:`make_view_selection_env` that go to the wrapper (the rest go to the env)."""
+
+
+def make_view_selection_env(object_set: str = "procedural", **kwargs) -> ViewSelectionEnv:
+    """``ViewSelectionEnv(gym.make("ActiveGrasp-<YCB|Procedural>-v0", **env_kwargs), **wrapper_kwargs)``: the
+    entry point of the ``ActiveGrasp-ViewSelection-*-v0`` ids. ``grasp_policy`` may be a name of
+    :mod:`policies.grasping.registry` (``"antipodal"``, ``"ebm"``) or a policy; keys in :data:`WRAPPER_KEYS`
+    go to the wrapper, every other key to the env (``view_budget``, ``num_objects``, ``image_size`` of the
+    wrapper vs ``env_image_size``... see below).
+
+    The env's own ``image_size`` is passed as ``env_image_size`` (``image_size`` is the wrapper's S)."""
+    wrapper = {k: kwargs.pop(k) for k in WRAPPER_KEYS if k in kwargs}
+    if "env_image_size" in kwargs:
+        kwargs["image_size"] = kwargs.pop("env_image_size")
+    if isinstance(wrapper.get("grasp_policy"), str):
+        from policies.grasping.registry import make_grasp_policy
+
+        wrapper["grasp_policy"] = make_grasp_policy(wrapper["grasp_policy"])
+    ids = {"procedural": "ActiveGrasp-Procedural-v0", "ycb": "ActiveGrasp-YCB-v0"}
+    if object_set not in ids:
+        raise ValueError(f"object_set must be one of {sorted(ids)}, got {object_set!r}")
+    import activegrasp_env  # noqa: F401  (registers the env ids)
+
+    env = gym.make(ids[object_set], **kwargs)
+    try:
+        return ViewSelectionEnv(env, **wrapper)
+    except Exception:
+        env.close()
+        raise

@@ -9,6 +9,7 @@ name                  class                                               module
 ``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
 ``activegrasp``       ``ActiveGraspSelector``                             ``policies.views.activegrasp``
+``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent)
 ====================  ==================================================  ==========================================
 
 A researcher adds a selector in one file and either registers it (``register_selector("mine", MySelector)``)
@@ -33,6 +34,8 @@ _BUILTIN: dict[str, str] = {
     "activegrasp": "policies.views.activegrasp:ActiveGraspSelector",
 }
 _REGISTRY: dict[str, type[ViewSelector] | str] = dict(_BUILTIN)
+RL_PREFIX = "rl:"
+"""``rl:<run dir>`` names a trained RL agent (:class:`policies.views.rl.RLViewSelector`), not an import path."""
 """name -> the class, or its import path ``module:Class`` (resolved on first use)."""
 
 
@@ -79,6 +82,11 @@ def selector_class(name_or_path: str) -> type[ViewSelector]:
     if not isinstance(name_or_path, str):
         raise TypeError(f"selector must be given by name or import path (a str), got {type(name_or_path).__name__}")
     key = name_or_path.strip()
+    if key.startswith(RL_PREFIX):
+        from .rl import RLViewSelector, agent_paths
+
+        agent_paths(key[len(RL_PREFIX):])  # a missing agent is a FileNotFoundError naming the file, now
+        return RLViewSelector
     if key in _REGISTRY:
         entry = _REGISTRY[key]
         if isinstance(entry, str):
@@ -101,6 +109,8 @@ def make_selector(name_or_path: str | ViewSelector, **kwargs: Any) -> ViewSelect
             raise TypeError("keyword arguments given with an already constructed selector")
         return name_or_path
     cls = selector_class(name_or_path)
+    if name_or_path.strip().startswith(RL_PREFIX):
+        kwargs = {"path": name_or_path.strip()[len(RL_PREFIX):], **kwargs}
     try:
         return cls(**kwargs)
     except TypeError as e:

@@ -13,8 +13,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import nn
+
+from .pooling import pool
 
 EPS = 1e-6
 
@@ -74,10 +77,27 @@ class VNBlock(nn.Module):
         return self.act(self.lin(x))
 
 
+KDTREE_MIN_QUERIES = 256
+"""CPU queries at or above this count go through a k-d tree (``scipy.spatial.cKDTree``) instead of a dense
+distance matrix and ``topk``: the same neighbours (up to ties), 5-10x cheaper for the Langevin sampler's
+512 grasps x anchors against 1024 points, where ``topk`` was a third of each model evaluation."""
+
+
 def knn(query: torch.Tensor, points: torch.Tensor, k: int) -> torch.Tensor:
-    """(B, Q, k) indices of the ``k`` nearest ``points`` (B, N, 3) of each query (B, Q, 3)."""
+    """(B, Q, k) indices of the ``k`` nearest ``points`` (B, N, 3) of each query (B, Q, 3), nearest first.
+
+    Indices only (no gradient flows through them); everything downstream is symmetric in the neighbours'
+    order, so the dense and the k-d tree paths give the same features up to float rounding."""
+    k = min(k, points.shape[1])
+    if query.device.type == "cpu" and query.shape[1] >= KDTREE_MIN_QUERIES and k > 1:
+        from scipy.spatial import cKDTree
+
+        q = query.detach().cpu().double().numpy()
+        p = points.detach().cpu().double().numpy()
+        out = [cKDTree(p[b]).query(q[b], k=k)[1] for b in range(p.shape[0])]
+        return torch.from_numpy(np.stack(out)).to(torch.long)
     d = torch.cdist(query.detach(), points.detach())
-    return d.topk(min(k, points.shape[1]), dim=-1, largest=False).indices
+    return d.topk(k, dim=-1, largest=False).indices
 
 
 def gather(x: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -186,8 +206,7 @@ class GraspEnergyNet(nn.Module):
         off = xj - q[:, :, None, :]  # (B, Q, k, 3)
         d2 = (off * off).sum(-1)
         w = torch.softmax(-d2 / (2 * self.radius ** 2), -1)  # (B, Q, k)
-        hj = scene["h"].reshape(B * N, -1).index_select(0, flat).view(*idx.shape, -1)
-        pooled = (w[..., None, :] @ hj)[..., 0, :]
+        pooled = pool(w, scene["h"], idx)  # compiled for a fixed scene, else the PyTorch gather + product
         offz = invariant((w[..., None, :] @ off)[..., 0, :][..., None, :], scene["Z"])[..., 0, :] / self.radius
         dist = d2.min(-1).values.clamp_min(1e-12).sqrt()[..., None] / self.radius
         lab = (w * scene["label"].reshape(-1).index_select(0, flat).view(idx.shape)).sum(-1, keepdim=True)

@@ -1,0 +1,151 @@
+"""``activegrasp train rl``: the env ids, the config's errors, a short real training run that resumes, and the
+saved agent as a view selector through the benchmark's quick protocol."""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import activegrasp_env  # noqa: F401
+import policies.rl  # noqa: F401  (registers the view-selection ids)
+from policies.rl import ViewSelectionEnv, centroid_from_candidates
+from policies.rl.training import RLTrainConfig, train
+
+
+def _unwrap(env):
+    while not isinstance(env, ViewSelectionEnv):
+        env = env.env
+    return env
+
+
+# -- env ids and the wrapper's protocol mode -------------------------------------------------------------------
+def test_view_selection_ids_make_the_wrapper():
+    env = gym.make("ActiveGrasp-ViewSelection-Procedural-v0", num_objects=4, num_candidates=16, early_grasp=False,
+                   grasp_policy="antipodal", image_size=32)
+    try:
+        w = _unwrap(env)
+        assert w.image_size == 32 and w.num_candidates == 16 and not w.early_grasp
+        obs, info = env.reset(seed=1)
+        assert env.observation_space.contains(obs)
+        m = w.action_masks()
+        assert not m[16] and m[:16].any()  # no early grasp while views are left
+        np.testing.assert_allclose(centroid_from_candidates(w._raw["candidate_poses"]), info["centroid_estimate"], atol=1e-9)
+        for _ in range(w.view_budget):
+            obs, *_ = env.step(int(np.flatnonzero(w.action_masks())[0]))
+        assert w.action_masks().tolist() == [False] * 16 + [True]  # budget spent: only the grasp
+    finally:
+        env.close()
+
+
+def test_sb3_make_vec_env_takes_the_id():
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env("ActiveGrasp-ViewSelection-Procedural-v0", n_envs=1,
+                        env_kwargs=dict(num_objects=4, num_candidates=16))
+    try:
+        assert venv.action_space.n == 17
+    finally:
+        venv.close()
+
+
+def test_config_errors_name_the_allowed_values():
+    with pytest.raises(ValueError, match="did you mean 'ActiveGrasp-Procedural-v0'"):
+        RLTrainConfig(env="ActiveGrasp-Procedual-v0")
+    with pytest.raises(ValueError, match="workers must be a positive integer"):
+        RLTrainConfig(workers=0)
+    with pytest.raises(ValueError, match=r"unknown RL config key\(s\) \['stepz'\]"):
+        RLTrainConfig.from_dict({"stepz": 3})
+
+
+def test_missing_agent_is_a_clear_error(tmp_path):
+    from policies.views import make_selector
+
+    with pytest.raises(FileNotFoundError, match="agent.zip not found"):
+        make_selector(f"rl:{tmp_path}")
+
+
+# -- a real run ------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """128 steps, then resumed to 256 (one in-process worker; the procedural env with 4 objects, the protocol's
+    2 initial + 2 active views)."""
+    run = tmp_path_factory.mktemp("rl") / "run"
+    cfg = RLTrainConfig(steps=128, workers=1, n_steps=64, batch_size=32, n_epochs=2, seed=3, checkpoint_every=128,
+                        num_objects=4)
+    first = train(cfg, run, progress=False)
+    second = train(dataclasses.replace(cfg, steps=256), run, progress=False)
+    return run, first, second
+
+
+@pytest.mark.slow
+def test_training_writes_checkpoints_logs_and_resumes(trained):
+    run, first, second = trained
+    assert first["num_timesteps"] == 128 and second["num_timesteps"] == 256 and second["steps_this_sitting"] == 128
+    meta = json.loads((run / "agent.json").read_text())
+    assert meta["num_timesteps"] == 256 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
+    assert (run / "checkpoints" / "agent_128.zip").is_file() and (run / "progress.csv").is_file()
+    assert len(list(run.glob("monitor*.csv"))) == 2  # one per sitting; the curve reads both
+    from policies.rl.curve import episodes, plot
+
+    ep = episodes(run)
+    assert len(ep) >= 256 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
+    assert plot(run).stat().st_size > 1000
+    with pytest.raises(ValueError, match="started with other settings"):
+        train(RLTrainConfig(steps=300, workers=1, n_steps=32, seed=3), run, progress=False)
+
+
+@pytest.mark.slow
+def test_trained_agent_runs_through_the_quick_protocol(trained, tmp_path):
+    from benchmarks.runner import run as run_protocol
+
+    run, _, _ = trained
+    s = run_protocol("quick", [f"rl:{run}+antipodal"], tmp_path, workers=0, progress=False)
+    assert s.ran == 4
+    assert all(r["outcome"] in ("success", "drop", "fail", "invalid") for r in s.records), [r.get("error") for r in s.records]
+    assert all(len(r["views"]) == 2 for r in s.records)  # the whole view budget, as in training
+
+
+@pytest.mark.slow
+def test_selector_is_deterministic_and_checks_the_protocol(trained):
+    from policies.views import make_selector
+
+    run, _, _ = trained
+    env = gym.make("ActiveGrasp-Procedural-v0", num_objects=10)
+    try:
+        picks = []
+        for _ in range(2):
+            sel = make_selector(f"rl:{run}")
+            sel.reset(seed=0)
+            obs, _ = env.reset(seed=5)
+            i = sel.select(obs)
+            assert obs["candidate_mask"][i] == 1 and np.isfinite(sel.last_scores[i])
+            assert np.isnan(sel.last_scores[obs["candidate_mask"] == 0]).all()
+            picks.append((i, np.nan_to_num(sel.last_scores).tobytes()))
+        assert picks[0] == picks[1]
+    finally:
+        env.close()
+    env3 = gym.make("ActiveGrasp-Procedural-v0", num_objects=10, view_budget=3)
+    try:
+        obs, _ = env3.reset(seed=5)
+        with pytest.raises(ValueError, match="view budget of 2"):
+            make_selector(f"rl:{run}").select(obs)
+    finally:
+        env3.close()
+
+
+def test_corrupt_agent_is_a_clear_error(tmp_path):
+    from policies.rl.training import AGENT_FORMAT
+    from policies.views.rl import RLViewSelector
+
+    (tmp_path / "agent.zip").write_bytes(b"not a zip")
+    (tmp_path / "agent.json").write_text(json.dumps({"format": AGENT_FORMAT, "config": RLTrainConfig().to_dict(),
+                                                     "num_candidates": 128, "num_slots": 4,
+                                                     "channels": ["rgb", "depth", "mask"], "depth_range": [0.1, 1.2]}))
+    with pytest.raises(ValueError, match="could not load the agent's policy"):
+        RLViewSelector(tmp_path)
+    (tmp_path / "agent.json").write_text("{")
+    with pytest.raises(ValueError, match="not valid JSON"):
+        RLViewSelector(tmp_path)
