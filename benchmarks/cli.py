@@ -44,6 +44,7 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "ebm": ("benchmarks.ebm_eval", "the grasp model and its ablations on the YCB test split (Tab. 3)"),
         "run": ("benchmarks.runner", "run a benchmark protocol (quick, paper100, paper400) for some methods, resumable"),
         "report": ("benchmarks.report", "tables, plots and the leaderboard of benchmark results"),
+        "rl": ("benchmarks.rl_speed", "RL training steps per second with 1 and 2 env workers"),
     },
     "train": {
         "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),
