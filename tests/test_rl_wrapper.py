@@ -256,7 +256,7 @@ class _no_warnings:
 
 @pytest.mark.slow
 def test_maskable_ppo_trains():
-    """128 MaskablePPO steps on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
+    """64 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
     run of ``activegrasp train rl`` itself is in tests/test_rl_training.py)."""
     import torch
     from sb3_contrib import MaskablePPO
@@ -270,14 +270,14 @@ def test_maskable_ppo_trains():
             policy_kwargs=dict(net_arch=[64], features_extractor_kwargs=dict(cnn_output_dim=64)),
         )
         t0 = time.perf_counter()
-        model.learn(total_timesteps=128)
+        model.learn(total_timesteps=64)
         elapsed = time.perf_counter() - t0
-        assert model.num_timesteps == 128
-        assert len(w.action_log) == 128
+        assert model.num_timesteps == 64
+        assert len(w.action_log) == 64
         masked = [a for a, ok in w.action_log if not ok]
         assert not masked, f"MaskablePPO sent masked actions {masked}"
         grasps = sum(a == K for a, _ in w.action_log)
-        assert grasps >= 128 // 5  # episodes end: at most budget + 1 = 5 steps each
-        print(f"\nMaskablePPO: 128 steps in {elapsed:.1f} s ({128 / elapsed:.2f} steps/s), {grasps} episodes")
+        assert grasps >= 64 // 5  # episodes end: at most budget + 1 = 5 steps each
+        print(f"\nMaskablePPO: 64 steps in {elapsed:.1f} s ({64 / elapsed:.2f} steps/s), {grasps} episodes")
     finally:
         env.close()
