@@ -3,6 +3,7 @@
     activegrasp bench report results/                      # every <protocol>.jsonl in results/
     activegrasp bench report results/ --out report/        # where the .md, .csv and .png files go
     activegrasp bench report a/ b/ --leaderboard LEADERBOARD.md
+    activegrasp bench report results/paper100 --readme README.md   # the tables into README's marked block
 
 Per method, the paper's Tab. 1 layout: Success, Drop, Fail, Invalid, SR (with its 95 % Wilson score interval)
 and ECE (15 equal-width bins, over the executed grasps that carry a predicted success probability; Invalid
@@ -402,9 +403,51 @@ def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str
 
 
 # ---------------------------------------------------------------------------------------------------------- CLI
-def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool = True) -> str:
+def sittings(paths: Sequence[str | Path], protocol: str) -> list[dict]:
+    """The ``<protocol>.runs.jsonl`` lines (one per ``bench run`` sitting) next to the given results."""
+    out = []
+    for p in paths:
+        p = Path(p)
+        f = (p if p.is_dir() else p.parent) / f"{protocol}.runs.jsonl"
+        if f.is_file():
+            out += [r for r in read_jsonl(f) if r.get("ran")]
+    return out
+
+
+def sittings_markdown(runs: Sequence[dict]) -> str:
+    """How long each method took: its sittings' trials, wall time, workers and trials per hour."""
+    if not runs:
+        return ""
+    lines = ["Wall time of the runs on this machine (`<protocol>.runs.jsonl`, one line per `activegrasp bench run` "
+             "sitting; trials per hour = trials / wall time of the sitting):", "",
+             "| Methods | trials run | wall time | workers | trials / hour | host, CPUs | finished |", "|---|---|---|---|---|---|---|"]
+    for r in runs:
+        lines.append(f"| {', '.join(r['methods'])} | {r['ran']} | {r['wall_s'] / 60:.1f} min | {r['workers']} | "
+                     f"{r['trials_per_hour']:.0f} | {r.get('host', '?')}, {r.get('cpus', '?')} | {r.get('finished_at', '?')} |")
+    return "\n".join(lines) + "\n"
+
+
+README_MARK = "<!-- bench-report:{} -->", "<!-- /bench-report:{} -->"
+"""Markers around the generated tables of a protocol in a Markdown file (``--readme``)."""
+
+
+def splice(path: str | Path, protocol: str, text: str) -> None:
+    """Replace what lies between the protocol's markers in a Markdown file with ``text``."""
+    path = Path(path)
+    doc = path.read_text(encoding="utf-8")
+    start, end = (m.format(protocol) for m in README_MARK)
+    i, j = doc.find(start), doc.find(end)
+    if i < 0 or j < i:
+        raise ReportError(f"{path} has no '{start}' ... '{end}' block to put the {protocol} tables in; add the two "
+                          "marker lines where they should go")
+    path.write_text(doc[: i + len(start)] + "\n" + text.rstrip("\n") + "\n" + doc[j:], encoding="utf-8")
+
+
+def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool = True, runs: Sequence[dict] = ()) -> str:
     out_dir.mkdir(parents=True, exist_ok=True)
     md = markdown_report(records)
+    if runs:
+        md = md.rstrip("\n") + "\n\n" + sittings_markdown(runs)
     (out_dir / f"{stem}.md").write_text(md)
     write_csv(latest(records), out_dir / f"{stem}.csv", out_dir / f"{stem}_pairs.csv")
     if plots:
@@ -420,6 +463,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: <first results folder>/report)")
     ap.add_argument("--leaderboard", default=None, help="merge the folders into this Markdown leaderboard file")
     ap.add_argument("--no-plots", action="store_true")
+    ap.add_argument("--readme", default=None, help="also put each protocol's tables into this Markdown file, between "
+                    "its '<!-- bench-report:PROTOCOL -->' and '<!-- /bench-report:PROTOCOL -->' lines")
     a = ap.parse_args(argv)
     try:
         if a.leaderboard:
@@ -433,7 +478,11 @@ def main(argv: list[str] | None = None) -> int:
         first = Path(a.results[0])
         out = Path(a.out) if a.out else (first if first.is_dir() else first.parent) / "report"
         for proto, recs in load(a.results).items():
-            print(write_report(recs, out, proto, plots=not a.no_plots))
+            md = write_report(recs, out, proto, plots=not a.no_plots, runs=sittings(a.results, proto))
+            print(md)
+            if a.readme:
+                splice(a.readme, proto, md)
+                print(f"updated the {proto} block of {a.readme}")
         print(f"wrote {out}/")
     except ReportError as e:
         print(f"activegrasp bench report: {e}", file=sys.stderr)

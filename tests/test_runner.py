@@ -451,3 +451,25 @@ def test_leaderboard_merges_and_refuses(tmp_path):
     with pytest.raises(rp.ReportError, match="method 'A' is in both"):
         rp.merge_for_leaderboard([a, _folder(tmp_path, "a2", [r for r in HAND if r["method"] == "A"])])
     assert rp.main([str(a), str(other_version), "--leaderboard", str(tmp_path / "no.md")]) == 2
+
+
+def test_report_wall_times_and_readme_block(tmp_path):
+    folder = tmp_path / "hand"
+    folder.mkdir()
+    (folder / "hand.jsonl").write_text("".join(json.dumps(r) + "\n" for r in HAND))
+    runs = [{"protocol": "hand", "methods": ["A"], "ran": 6, "skipped": 0, "wall_s": 90.0, "trials_per_hour": 240.0,
+             "workers": 2, "host": "vm", "cpus": 2, "finished_at": "2026-12-14T18:00:00+0000"},
+            {"protocol": "hand", "methods": ["B"], "ran": 0, "skipped": 5, "wall_s": 1.0, "trials_per_hour": 0.0,
+             "workers": 2, "host": "vm", "cpus": 2, "finished_at": "2026-12-14T18:01:00+0000"}]
+    (folder / "hand.runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in runs))
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\n<!-- bench-report:hand -->\nold\n<!-- /bench-report:hand -->\ntail\n")
+    assert rp.main([str(folder), "--out", str(tmp_path / "out"), "--no-plots", "--readme", str(readme)]) == 0
+    text = readme.read_text()
+    assert "old" not in text and text.endswith("<!-- /bench-report:hand -->\ntail\n")
+    assert "| A | 6 | 3 | 0 | 1 | 1 | 1 | 60.0 % |" in text
+    assert "| A | 6 | 1.5 min | 2 | 240 | vm, 2 | 2026-12-14T18:00:00+0000 |" in text  # a sitting that ran nothing is left out
+    assert "| B | 0 |" not in text
+    bare = tmp_path / "bare.md"
+    bare.write_text("no markers\n")
+    assert rp.main([str(folder), "--out", str(tmp_path / "out2"), "--no-plots", "--readme", str(bare)]) == 2
