@@ -138,7 +138,7 @@ def _make_env(kwargs: dict, seed: int):
     return thunk
 
 
-def make_vec_env(cfg: RLTrainConfig, monitor_file: str | None = None):
+def make_workers(cfg: RLTrainConfig, monitor_file: str | None = None):
     """The workers' VecEnv (SubprocVecEnv with spawn when ``cfg.workers > 1``), wrapped in a VecMonitor."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
@@ -148,7 +148,8 @@ def make_vec_env(cfg: RLTrainConfig, monitor_file: str | None = None):
     return VecMonitor(venv, filename=monitor_file, info_keywords=("outcome",))
 
 
-def build_model(cfg: RLTrainConfig, venv, run: Path | None):
+def build_model(cfg: RLTrainConfig, venv):
+    """A fresh MaskablePPO with the run's settings and :class:`~policies.rl.features.ViewSelectionExtractor`."""
     from sb3_contrib import MaskablePPO
 
     from .features import ViewSelectionExtractor
@@ -245,9 +246,9 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
                              "same settings (only --steps may change on a resume)")
     _write_json(cfg_file, cfg.to_dict())
     torch.set_num_threads(cfg.torch_threads)
-    venv = make_vec_env(cfg, str(run / "monitor.csv") if not resume else str(run / f"monitor_resume{int(time.time())}.csv"))
+    venv = make_workers(cfg, str(run / "monitor.csv") if not resume else str(run / f"monitor_resume{int(time.time())}.csv"))
     try:
-        model = build_model(cfg, venv, run)
+        model = build_model(cfg, venv)
         if resume:
             meta = json.loads((run / "agent.json").read_text())
             model.set_parameters(str(run / "agent.zip"), exact_match=True, device="cpu")
