@@ -70,31 +70,31 @@ def test_missing_agent_is_a_clear_error(tmp_path):
 # -- a real run ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """128 steps, then resumed to 256 (one in-process worker; the procedural env with 4 objects, the protocol's
+    """128 steps, then resumed to 224 (one in-process worker; the procedural env with 4 objects, the protocol's
     2 initial + 2 active views)."""
     run = tmp_path_factory.mktemp("rl") / "run"
-    cfg = RLTrainConfig(steps=128, workers=1, n_steps=64, batch_size=32, n_epochs=2, seed=3, checkpoint_every=128,
+    cfg = RLTrainConfig(steps=128, workers=1, n_steps=32, batch_size=32, n_epochs=2, seed=3, checkpoint_every=128,
                         num_objects=4)
     first = train(cfg, run, progress=False)
-    second = train(dataclasses.replace(cfg, steps=256), run, progress=False)
+    second = train(dataclasses.replace(cfg, steps=224), run, progress=False)
     return run, first, second
 
 
 @pytest.mark.slow
 def test_training_writes_checkpoints_logs_and_resumes(trained):
     run, first, second = trained
-    assert first["num_timesteps"] == 128 and second["num_timesteps"] == 256 and second["steps_this_sitting"] == 128
+    assert first["num_timesteps"] == 128 and second["num_timesteps"] == 224 and second["steps_this_sitting"] == 96
     meta = json.loads((run / "agent.json").read_text())
-    assert meta["num_timesteps"] == 256 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
+    assert meta["num_timesteps"] == 224 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
     assert (run / "checkpoints" / "agent_128.zip").is_file() and (run / "progress.csv").is_file()
     assert len(list(run.glob("monitor*.csv"))) == 2  # one per sitting; the curve reads both
     from policies.rl.curve import episodes, plot
 
     ep = episodes(run)
-    assert len(ep) >= 256 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
+    assert len(ep) >= 224 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
     assert plot(run).stat().st_size > 1000
     with pytest.raises(ValueError, match="started with other settings"):
-        train(RLTrainConfig(steps=300, workers=1, n_steps=32, seed=3), run, progress=False)
+        train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
 
 
 @pytest.mark.slow

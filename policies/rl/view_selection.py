@@ -381,9 +381,7 @@ def make_view_selection_env(object_set: str = "procedural", **kwargs) -> ViewSel
     ids = {"procedural": "ActiveGrasp-Procedural-v0", "ycb": "ActiveGrasp-YCB-v0"}
     if object_set not in ids:
         raise ValueError(f"object_set must be one of {sorted(ids)}, got {object_set!r}")
-    import activegrasp_env  # noqa: F401  (registers the env ids)
-
-    env = gym.make(ids[object_set], **kwargs)
+    env = gym.make(f"activegrasp_env:{ids[object_set]}", **kwargs)  # gymnasium imports the package (registers the ids)
     try:
         return ViewSelectionEnv(env, **wrapper)
     except Exception:
