@@ -368,3 +368,24 @@ def protocol_hash(proto: Protocol, trials: list[Trial]) -> str:
         rows.append([t.scene, digests[t.scene_file], t.target, t.target_name, t.repeat, t.seed])
     blob = json.dumps({"settings": settings, "trials": rows}, sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+TRIAL_SETTINGS = ("object_set", "num_objects", "env")
+"""The protocol settings a single trial's run depends on (the rest decide *which* trials there are)."""
+
+
+def trial_hashes(proto: Protocol, trials: list[Trial]) -> list[str]:
+    """A fingerprint per trial of what running it does: the env settings, the scene file's contents, the target
+    and the seed (not the protocol's name, repetition count or the trial's position). Two protocols that share a
+    trial, e.g. paper100 and paper400's first repetition, give it the same fingerprint, so the runner can take its
+    record from the other protocol's results (``bench run --reuse``) instead of running it again."""
+    settings = {k: v for k, v in proto.to_dict().items() if k in TRIAL_SETTINGS}
+    digests: dict[str, str] = {}
+    out = []
+    for t in trials:
+        if t.scene_file not in digests:
+            digests[t.scene_file] = hashlib.sha256(Path(t.scene_file).read_bytes()).hexdigest()
+        blob = json.dumps({"settings": settings, "scene": digests[t.scene_file], "target": t.target,
+                           "target_name": t.target_name, "seed": t.seed}, sort_keys=True, separators=(",", ":"))
+        out.append(hashlib.sha256(blob.encode()).hexdigest()[:16])
+    return out

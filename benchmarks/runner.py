@@ -32,7 +32,7 @@ from typing import Any, Iterable, Iterator
 import numpy as np
 
 from .methods import Method, parse_methods
-from .protocol import Protocol, Trial, load_protocol, protocol_hash, trial_list
+from .protocol import Protocol, ProtocolError, Trial, load_protocol, protocol_hash, trial_hashes, trial_list
 
 BACKENDS = ("process", "ray")
 WALL_KEYS = ("timings", "wall_s")
@@ -458,6 +458,8 @@ class RunSummary:
     wall_s: float
     workers: int
     backend: str
+    reused: int = 0
+    """Trials whose records were taken from another protocol's results (``reuse``), not run."""
 
     @property
     def trials_per_hour(self) -> float:
@@ -472,15 +474,59 @@ def latest_records(records: Iterable[dict]) -> dict[tuple[str, int], dict]:
     return out
 
 
+def reusable_records(sources: Iterable[str | os.PathLike], version: str) -> dict[tuple[str, str], dict]:
+    """(method, trial fingerprint) -> record, from other results files (or folders of them) of this package
+    version; errors are left out. Records written before fingerprints were stored get theirs from the shipped
+    protocol of their name, provided its hash still matches theirs (the protocol file is unchanged)."""
+    files: list[Path] = []
+    for src in sources:
+        p = Path(src)
+        if p.is_dir():
+            files += sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(".runs.jsonl"))
+        elif p.is_file():
+            files.append(p)
+        else:
+            raise RunError(f"--reuse {src}: no such results file or folder")
+    found: dict[tuple[str, str], dict] = {}
+    hashes: dict[tuple[str, str], list[str] | None] = {}
+    for f in files:
+        records = []
+        for line in f.read_text().splitlines():
+            with contextlib.suppress(json.JSONDecodeError):
+                records.append(json.loads(line))  # a partly written last line is skipped
+        for r in latest_records(records).values():
+            if r.get("version") != version or r.get("outcome") in (None, "error"):
+                continue
+            fp = r.get("trial_hash")
+            if fp is None:
+                key = (str(r.get("protocol")), str(r.get("protocol_hash")))
+                if key not in hashes:
+                    try:
+                        proto = load_protocol(key[0])
+                        trials = trial_list(proto)
+                        hashes[key] = trial_hashes(proto, trials) if protocol_hash(proto, trials) == key[1] else None
+                    except ProtocolError:
+                        hashes[key] = None
+                fps = hashes[key]
+                fp = fps[int(r["trial"])] if fps is not None and 0 <= int(r["trial"]) < len(fps) else None
+            if fp is not None:
+                found.setdefault((r["method"], fp), r)
+    return found
+
+
 def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | os.PathLike, workers: int = 1,
         backend: str = "process", address: str | None = None, threads: int | None = 1, progress: bool = True,
-        retry_errors: bool = False, limit: int | None = None) -> RunSummary:
+        retry_errors: bool = False, limit: int | None = None,
+        reuse: Iterable[str | os.PathLike] | None = None) -> RunSummary:
     """Run every (method, trial) of ``protocol`` not yet in ``<out>/<protocol>.jsonl``; returns a summary.
 
     ``workers``: processes (or Ray actors); 0 runs in this process (process backend only). ``threads``: torch
     threads per worker (1 by default: the same arithmetic whatever the number of workers). ``retry_errors``
     runs again the trials recorded as errors (the new record supersedes the old). ``limit`` caps the trials run
-    in this sitting.
+    in this sitting. ``reuse``: other results files or folders; a missing (method, trial) whose trial another
+    protocol shares (same env settings, scene file, target and seed: :func:`~benchmarks.protocol.trial_hashes`)
+    and which was recorded there by this package version is copied from there instead of run, marked
+    ``reused_from`` (runs are deterministic, so running it again would give the same record up to wall times).
     """
     if backend not in BACKENDS:
         raise RunError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -492,7 +538,9 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
     specs = parse_methods(list(methods))
     trials = trial_list(proto)
     digest = protocol_hash(proto, trials)
+    fingerprints = trial_hashes(proto, trials)
     version = package_version()
+    donors = reusable_records(reuse, version) if reuse else {}
     path = Path(out) / f"{proto.name}.jsonl"
     t0 = time.perf_counter()
     with ResultsFile(path) as results:
@@ -509,6 +557,22 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         done = {k for k, r in latest.items() if not (retry_errors and r.get("outcome") == "error")}
         units = [(m, t) for t in trials for m in specs if (m.name, t.index) not in done]
         skipped = len(trials) * len(specs) - len(units)
+        reused = 0
+        if donors:
+            left = []
+            for m, t in units:
+                src = donors.get((m.name, fingerprints[t.index]))
+                if src is None or src.get("protocol_hash") == digest:
+                    left.append((m, t))
+                    continue
+                rec = {**src, "protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials),
+                       "trial": t.index, "repeat": t.repeat, "trial_hash": fingerprints[t.index],
+                       "reused_from": {"protocol": src["protocol"], "protocol_hash": src["protocol_hash"],
+                                       "trial": src["trial"]}}
+                results.append(rec)
+                latest[(m.name, t.index)] = rec
+                reused += 1
+            units = left
         if limit is not None:
             units = units[: max(0, limit)]
         base = {"protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials), "version": version,
@@ -526,11 +590,12 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         else:
             stream = _run_processes(units, ctx, n_workers)
         tally = _Tally([m.name for m in specs], latest.values())
-        bar = _progress_bar(len(trials) * len(specs), skipped, proto.name, progress)
+        bar = _progress_bar(len(trials) * len(specs), skipped + reused, proto.name, progress)
         bar.set_postfix_str(tally.text(), refresh=False)
         ran = 0
         try:
             for rec in stream:
+                rec["trial_hash"] = fingerprints[int(rec["trial"])]
                 results.append(rec)
                 ran += 1
                 tally.add(rec)
@@ -542,8 +607,8 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                 stream.close()
         wall = time.perf_counter() - t0
     n_used = n_workers if backend == "process" else (workers or 0)
-    _log_run(path, proto.name, [m.name for m in specs], ran, skipped, wall, n_used, backend, threads)
-    return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend)
+    _log_run(path, proto.name, [m.name for m in specs], ran, skipped, wall, n_used, backend, threads, reused)
+    return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend, reused)
 
 
 def _read_all(path: Path) -> list[dict]:
@@ -551,9 +616,10 @@ def _read_all(path: Path) -> list[dict]:
 
 
 def _log_run(path: Path, protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
-             threads) -> None:
+             threads, reused: int = 0) -> None:
     """One line per sitting in ``<out>/<protocol>.runs.jsonl`` (how long each took, on which machine)."""
-    entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "wall_s": round(wall, 2),
+    entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "reused": reused,
+             "wall_s": round(wall, 2),
              "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
              "backend": backend, "threads": threads, "host": platform.node(), "cpus": os.cpu_count(),
              "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version()}
@@ -603,6 +669,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads per worker (default 1)")
     ap.add_argument("--retry-errors", action="store_true", help="run again the trials recorded as errors")
     ap.add_argument("--limit", type=int, default=None, help="run at most this many trials in this sitting")
+    ap.add_argument("--reuse", nargs="+", default=None, metavar="RESULTS",
+                    help="results files or folders of other protocols: trials they share with this one (same env "
+                         "settings, scene, target and seed), recorded by this package version, are copied instead of "
+                         "run, e.g. --reuse results/paper100 for paper400's first repetition")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-table", action="store_true", help="do not print the table at the end")
     a = ap.parse_args(argv)
@@ -611,13 +681,15 @@ def main(argv: list[str] | None = None) -> int:
     workers = a.workers if a.workers is not None else (None if a.backend == "ray" and a.address else 1)
     try:
         summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
-                      threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit)
+                      threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
+                      reuse=a.reuse)
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2
     rate = f", {summary.trials_per_hour:.0f} trials/hour" if summary.ran else ""
     print(f"{summary.path}: ran {summary.ran} trials in {summary.wall_s:.1f} s wall ({summary.backend}, "
-          f"{summary.workers} worker(s){rate}); {summary.skipped} were already done")
+          f"{summary.workers} worker(s){rate}); {summary.skipped} were already done"
+          + (f", {summary.reused} copied from --reuse" if summary.reused else ""))
     if not a.no_table:
         from .report import markdown_report
 

@@ -20,7 +20,7 @@ import pytest
 
 from benchmarks import report as rp
 from benchmarks.methods import MethodError, parse_method, parse_methods
-from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, parse_protocol, protocol_hash,
+from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, parse_protocol, protocol_hash, trial_hashes,
                                  trial_list, trial_seed)
 from benchmarks.runner import WALL_KEYS, ResultsFile, RunError, jsonable, run
 from policies.grasping.base import GraspPolicy
@@ -96,6 +96,8 @@ def test_paper_protocols(ycb_dir):
         assert len({t.target for t in mine}) == 5 and mine[0].target_name == index[s]  # own target first
         assert [t.target for t in t400 if t.scene == s and t.repeat == 3] == [t.target for t in mine]
     assert len({t.seed for t in t400}) == 400
+    h400 = trial_hashes(p400, t400)
+    assert trial_hashes(p100, t100) == h400[:100] and len(set(h400)) == 400  # shared trials, and only those
 
 
 def test_target_rule_by_hand():
@@ -275,6 +277,34 @@ def test_quick_protocol_end_to_end(quick_run):
     out = s.path.parent / "report"
     assert rp.main([str(s.path.parent), "--out", str(out)]) == 0
     assert {"quick.md", "quick.csv", "quick_pairs.csv", "quick_sr.png", "quick_times.png"} <= {f.name for f in out.iterdir()}
+
+
+def test_reuse_copies_shared_trials_of_another_protocol(quick_run, tmp_path):
+    """A protocol with quick's 4 trials as its first repetition (and 4 more) takes those 4 records from quick's
+    results instead of running them; one of them run afresh gives the same record (the reuse is sound)."""
+    text = _protocol_file(tmp_path, "quick2", [0, 1, 2, 3]).read_text().replace("per_target = 1", "per_target = 2")
+    proto = tmp_path / "quick2.toml"
+    proto.write_text(text + "".join(f"{k} = {json.dumps(v)}\n" for k, v in load_protocol("quick").to_dict()["env"].items()))
+    src = {r["trial"]: r for r in quick_run.records}
+    s = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[quick_run.path.parent])
+    assert (s.reused, s.ran, len(s.records)) == (4, 0, 4)
+    for r in s.records:
+        a = src[r["trial"]]
+        assert r["reused_from"] == {"protocol": "quick", "protocol_hash": a["protocol_hash"], "trial": a["trial"]}
+        assert r["protocol"] == "quick2" and r["protocol_trials"] == 8 and r["trial_hash"] == a["trial_hash"]
+        same = ("seed", "scene", "target", "outcome", "reason", "views", "camera_path_length", "sim_time", "timings")
+        assert {k: r[k] for k in same} == {k: a[k] for k in same}
+    log = json.loads((tmp_path / "res" / "quick2.runs.jsonl").read_text().splitlines()[-1])
+    assert (log["reused"], log["ran"]) == (4, 0)
+    again = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[quick_run.path])
+    assert (again.reused, again.skipped) == (0, 4)  # already in the file: never copied twice
+    fresh = run(proto, ["random+antipodal"], tmp_path / "fresh", workers=0, progress=False, limit=1)
+    (f,) = fresh.records
+    assert "reused_from" not in f and f["trial"] == 0
+    ignore = {"protocol", "protocol_hash", "protocol_trials", "reused_from", *WALL_KEYS}
+    assert {k: v for k, v in f.items() if k not in ignore} == {k: v for k, v in s.records[0].items() if k not in ignore}
+    with pytest.raises(RunError, match="no such results file or folder"):
+        run(proto, ["random+antipodal"], tmp_path / "res", progress=False, reuse=[tmp_path / "nowhere"])
 
 
 def test_kill_minus_9_and_resume(tmp_path):
