@@ -4,6 +4,8 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
+# Test processes (pytest-xdist); each test module runs whole on one of them (module fixtures built once).
+TEST_WORKERS ?= 2
 
 .PHONY: venv demo test test-fast bench clean
 
@@ -22,10 +24,10 @@ demo: $(STAMP)
 	$(PY) -m benchmarks.cli bench run --protocol quick --methods random+antipodal --out out/quick
 
 test: $(STAMP)
-	$(PY) -m pytest -q --durations=10
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=15
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope -m "not slow"
 
 clean:
 	rm -rf $(VENV) out .cache

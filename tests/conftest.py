@@ -16,7 +16,10 @@ def pytest_configure(config):
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """Turn 'no test passed' into a failure, so a skipped or empty suite can never look green."""
+    """Turn 'no test passed' into a failure, so a skipped or empty suite can never look green. With pytest-xdist
+    the controller, which sees every worker's reports, decides; a worker may have run only skipped tests."""
+    if hasattr(session.config, "workerinput"):
+        return
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is None:
         return

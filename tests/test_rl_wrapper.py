@@ -255,7 +255,7 @@ class _no_warnings:
 
 
 @pytest.mark.slow
-def test_maskable_ppo_trains():
+def test_maskable_ppo_trains(tmp_path):
     """64 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
     run of ``activegrasp train rl`` itself is in tests/test_rl_training.py)."""
     import torch
@@ -269,6 +269,9 @@ def test_maskable_ppo_trains():
             "MultiInputPolicy", w, n_steps=64, batch_size=32, n_epochs=2, seed=0, verbose=0,
             policy_kwargs=dict(net_arch=[64], features_extractor_kwargs=dict(cnn_output_dim=64)),
         )
+        from stable_baselines3.common.logger import configure
+
+        model.set_logger(configure(str(tmp_path), ["csv"]))  # SB3's default logger leaves a folder in /tmp
         t0 = time.perf_counter()
         model.learn(total_timesteps=64)
         elapsed = time.perf_counter() - t0
