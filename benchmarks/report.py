@@ -23,6 +23,7 @@ import csv
 import json
 import math
 import sys
+from collections import Counter
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
@@ -240,6 +241,11 @@ def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = Non
         cells = [s.method, done, s.success, s.drop, s.fail, s.invalid] + ([s.error] if any_err else []) + \
                 [_pct(s.sr), f"{_pct(s.sr_low)} - {_pct(s.sr_high)}" if s.trials - s.error else "-", _num(s.ece), s.ece_n]
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    reused = Counter(r["reused_from"]["protocol"] for r in records if r.get("reused_from"))
+    if reused:
+        lines += ["", "Records copied from identical trials of another protocol (`bench run --reuse`: same env settings, "
+                      "scene, target and seed; runs are deterministic): "
+                  + ", ".join(f"{n} from `{p}`" for p, n in sorted(reused.items())) + "."]
     if any_err:
         lines += ["", f"Error trials are left out of SR ({sum(r.error for r in rows)} in all; their tracebacks are in "
                       "the records; `activegrasp bench run ... --retry-errors` runs them again)."]

@@ -3,8 +3,24 @@ from __future__ import annotations
 
 import os
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # Each pytest-xdist process gets one core's worth of threads (``make test`` runs two on two cores), so
+    # torch, OpenMP and numba do not oversubscribe the machine. Set before any of them is imported.
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
 import numpy as np
 import pytest
+
+LONGEST_FIRST = ("test_rl_training.py", "test_antipodal.py", "test_view_selectors_gain.py", "test_env.py",
+                 "test_runner.py", "test_grasp_planning.py", "test_rl_wrapper.py")
+"""Modules that take longest, run first: pytest-xdist (``--dist loadscope``) hands out modules in collection
+order, so the long ones start at once on both processes instead of ending the run on one of them."""
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
 
 
 def pytest_configure(config):
@@ -18,7 +34,7 @@ def pytest_configure(config):
 def pytest_sessionfinish(session, exitstatus):
     """Turn 'no test passed' into a failure, so a skipped or empty suite can never look green. With pytest-xdist
     the controller, which sees every worker's reports, decides; a worker may have run only skipped tests."""
-    if hasattr(session.config, "workerinput"):
+    if hasattr(session.config, "workerinput") or session.config.option.collectonly:
         return
     reporter = session.config.pluginmanager.get_plugin("terminalreporter")
     if reporter is None:

@@ -296,6 +296,7 @@ def test_reuse_copies_shared_trials_of_another_protocol(quick_run, tmp_path):
         assert {k: r[k] for k in same} == {k: a[k] for k in same}
     log = json.loads((tmp_path / "res" / "quick2.runs.jsonl").read_text().splitlines()[-1])
     assert (log["reused"], log["ran"]) == (4, 0)
+    assert "4 from `quick`" in rp.markdown_report(s.records)
     again = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[quick_run.path])
     assert (again.reused, again.skipped) == (0, 4)  # already in the file: never copied twice
     fresh = run(proto, ["random+antipodal"], tmp_path / "fresh", workers=0, progress=False, limit=1)
