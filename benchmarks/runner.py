@@ -592,7 +592,8 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         tally = _Tally([m.name for m in specs], latest.values())
         bar = _progress_bar(len(trials) * len(specs), skipped + reused, proto.name, progress)
         bar.set_postfix_str(tally.text(), refresh=False)
-        ran = 0
+        n_used = n_workers if backend == "process" else (workers or 0)
+        ran, finished = 0, False
         try:
             for rec in stream:
                 rec["trial_hash"] = fingerprints[int(rec["trial"])]
@@ -601,13 +602,15 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                 tally.add(rec)
                 bar.update(1)
                 bar.set_postfix_str(tally.text())
+            finished = True
         finally:
             bar.close()
             if hasattr(stream, "close"):
                 stream.close()
-        wall = time.perf_counter() - t0
-    n_used = n_workers if backend == "process" else (workers or 0)
-    _log_run(path, proto.name, [m.name for m in specs], ran, skipped, wall, n_used, backend, threads, reused)
+            wall = time.perf_counter() - t0
+            # Logged also when the sitting is interrupted (Ctrl-C), so its trials keep their wall time.
+            _log_run(path, proto.name, [m.name for m in specs], ran, skipped, wall, n_used, backend, threads, reused,
+                     interrupted=not finished)
     return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend, reused)
 
 
@@ -616,13 +619,15 @@ def _read_all(path: Path) -> list[dict]:
 
 
 def _log_run(path: Path, protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
-             threads, reused: int = 0) -> None:
+             threads, reused: int = 0, interrupted: bool = False) -> None:
     """One line per sitting in ``<out>/<protocol>.runs.jsonl`` (how long each took, on which machine)."""
     entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "reused": reused,
              "wall_s": round(wall, 2),
              "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
              "backend": backend, "threads": threads, "host": platform.node(), "cpus": os.cpu_count(),
              "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version()}
+    if interrupted:
+        entry["interrupted"] = True
     with open(path.with_name(f"{protocol}.runs.jsonl"), "a") as f:
         f.write(json.dumps(entry) + "\n")
 

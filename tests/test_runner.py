@@ -44,6 +44,19 @@ class FlakySelector(RandomViewSelector):
         return super().select(observation)
 
 
+class InterruptingSelector(RandomViewSelector):
+    """Random views, except a Ctrl-C (KeyboardInterrupt) on the trial whose seed is $ACTIVEGRASP_TEST_RAISE_SEED."""
+
+    def select(self, observation):
+        if str(self._seed) == os.environ.get("ACTIVEGRASP_TEST_RAISE_SEED"):
+            raise KeyboardInterrupt
+        return super().select(observation)
+
+    def reset(self, seed=None):
+        super().reset(seed)
+        self._seed = seed
+
+
 class NotASelector:
     pass
 
@@ -356,6 +369,19 @@ def test_a_trial_that_raises_is_recorded_and_the_others_go_on(tmp_path, monkeypa
     assert again.ran == 0  # an error is a finished trial: never run twice (unless --retry-errors)
     md = rp.markdown_report(again.records)
     assert "| Error |" in md and "Error trials are left out of SR" in md
+
+
+def test_an_interrupted_sitting_is_logged(tmp_path, monkeypatch):
+    """Ctrl-C in the second trial: the first trial's record stays and the sitting's line says it was interrupted."""
+    proto = _protocol_file(tmp_path, "ctrlc", [7, 8])
+    trials = trial_list(load_protocol(proto))
+    monkeypatch.setenv("ACTIVEGRASP_TEST_RAISE_SEED", str(trials[1].seed))
+    with pytest.raises(KeyboardInterrupt):
+        run(proto, [f"{__name__}:InterruptingSelector+antipodal"], tmp_path / "res", workers=0, progress=False)
+    (line,) = [json.loads(x) for x in (tmp_path / "res" / "ctrlc.runs.jsonl").read_text().splitlines()]
+    assert line["interrupted"] is True and line["ran"] == 1 and line["wall_s"] > 0
+    assert [json.loads(x)["trial"] for x in (tmp_path / "res" / "ctrlc.jsonl").read_text().splitlines()] == [0]
+    assert "(interrupted)" in rp.sittings_markdown([line])
 
 
 @pytest.mark.slow
