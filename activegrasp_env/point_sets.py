@@ -3,11 +3,12 @@
 The model sees ``num_points`` target points and ``num_points`` background points, both in the world frame:
 the target points, and the background points within ``background_radius`` of the target points' centre,
 each down-sampled by farthest point sampling (FPS). Keeping one rule in one place is what makes the
-training inputs look like the test inputs. Simulator-free (numpy only), part of the public API.
+training inputs look like the test inputs. Simulator-free (numpy, and numba for the FPS kernel), part of the public API.
 """
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 NUM_POINTS = 512
 """Points per set (target, background)."""
@@ -16,21 +17,56 @@ BACKGROUND_RADIUS = 0.15
 
 
 def farthest_point_sampling(points: np.ndarray, k: int) -> np.ndarray:
-    """Indices of ``min(k, N)`` points by FPS, starting at the point nearest the centroid (ties: first)."""
-    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
-    n = len(pts)
-    if n == 0:
-        raise ValueError("farthest point sampling needs at least one point")
-    if k < 1:
-        raise ValueError(f"k must be >= 1, got {k}")
+    """Indices of ``min(k, N)`` points by FPS, starting at the point nearest the centroid (ties: first).
+
+    Compiled (numba); :func:`farthest_point_sampling_reference` is the plain-numpy statement of the same rule,
+    and the two give identical indices (same float64 operations in the same order; tested).
+    """
+    pts, m = _fps_args(points, k)
+    start = int(np.argmin(((pts - pts.mean(0)) ** 2).sum(1)))
+    return _fps_kernel(np.ascontiguousarray(pts), start, m)
+
+
+def farthest_point_sampling_reference(points: np.ndarray, k: int) -> np.ndarray:
+    """The FPS rule in plain numpy (slow: one pass over all points per pick); the reference for the kernel."""
+    pts, m = _fps_args(points, k)
     cur = int(np.argmin(((pts - pts.mean(0)) ** 2).sum(1)))
-    m = min(k, n)
     out = np.empty(m, dtype=np.int64)
-    dist = np.full(n, np.inf)
+    dist = np.full(len(pts), np.inf)
     for i in range(m):
         out[i] = cur
         dist = np.minimum(dist, ((pts - pts[cur]) ** 2).sum(1))
         cur = int(np.argmax(dist))
+    return out
+
+
+def _fps_args(points, k: int) -> tuple[np.ndarray, int]:
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        raise ValueError("farthest point sampling needs at least one point")
+    if k < 1:
+        raise ValueError(f"k must be >= 1, got {k}")
+    return pts, min(int(k), len(pts))
+
+
+@njit(cache=True)
+def _fps_kernel(pts, start, m):  # pragma: no cover - compiled
+    n = pts.shape[0]
+    out = np.empty(m, dtype=np.int64)
+    dist = np.full(n, np.inf)
+    cur = start
+    for i in range(m):
+        out[i] = cur
+        cx, cy, cz = pts[cur, 0], pts[cur, 1], pts[cur, 2]
+        best, arg = -1.0, 0
+        for j in range(n):
+            dx, dy, dz = pts[j, 0] - cx, pts[j, 1] - cy, pts[j, 2] - cz
+            d = dx * dx + dy * dy + dz * dz  # numpy's ((p - c) ** 2).sum(1): the same three terms, left to right
+            if d < dist[j]:
+                dist[j] = d
+            if dist[j] > best:  # strict: the first maximum, as np.argmax
+                best, arg = dist[j], j
+        cur = arg
     return out
 
 
