@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMP := $(VENV)/.installed
-# Test processes (pytest-xdist); each test module runs whole on one of them (module fixtures built once).
+# Test processes (pytest-xdist); tests sharing a module fixture run on one of them, longest first (tests/conftest.py).
 TEST_WORKERS ?= 2
 
 .PHONY: venv demo test test-fast bench clean
@@ -24,10 +24,10 @@ demo: $(STAMP)
 	$(PY) -m benchmarks.cli bench run --protocol quick --methods random+antipodal --out out/quick
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope --durations=15
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder --durations=15
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadscope -m "not slow"
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --no-loadscope-reorder -m "not slow"
 
 clean:
 	rm -rf $(VENV) out .cache

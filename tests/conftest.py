@@ -12,15 +12,68 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 import numpy as np
 import pytest
 
-LONGEST_FIRST = ("test_rl_training.py", "test_antipodal.py", "test_view_selectors_gain.py", "test_env.py",
-                 "test_runner.py", "test_grasp_planning.py", "test_rl_wrapper.py")
-"""Modules that take longest, run first: pytest-xdist (``--dist loadscope``) hands out modules in collection
-order, so the long ones start at once on both processes instead of ending the run on one of them."""
+SECONDS = {
+    "test_rl_training.py::test_training_writes_checkpoints_logs_and_resumes": 330,
+    "test_antipodal.py::test_ycb_clutter_success_rate": 110,
+    "test_grasp_planning.py::test_200_resets_with_egl_keep_memory_flat": 60,
+    "test_rl_wrapper.py::test_maskable_ppo_trains": 55,
+    "test_env.py::test_check_env_ycb_without_warnings": 50,
+    "test_view_selectors_gain.py::test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy": 45,
+    "test_env.py::test_random_agent_never_crashes": 40,
+    "test_view_selectors_gain.py::test_fisherrf_prefers_the_hidden_side_on_the_map_and_on_the_target": 40,
+    "test_runner.py::test_quick_protocol_end_to_end": 35,
+    "test_runner.py::test_one_and_two_workers_give_identical_records": 35,
+    "test_runner.py::test_kill_minus_9_and_resume": 35,
+    "test_grasp_planning.py::test_sweep_of_can_grasps_arm_gives_success_or_invalid_where_the_hand_succeeds": 30,
+    "test_runner.py::test_ray_backend_on_a_local_instance": 30,
+    "test_rl_training.py::test_trained_agent_runs_through_the_quick_protocol": 30,
+    "test_view_selectors_gain.py::test_activegrasp_prefers_the_hidden_side_with_the_shipped_model": 30,
+    "test_antipodal.py::test_procedural_clutter_success_rate": 26,
+    "test_grasp_data.py::test_generation_is_identical_with_1_and_2_workers": 22,
+    "test_world.py::test_same_seed_same_actions_bitwise_identical[arm]": 22,
+    "test_gsmap_ranking.py::test_default_resolution_ranks_like_128px": 18,
+    "test_env.py::test_check_env_procedural_without_warnings": 15,
+    "test_runner.py::test_ebm_method_records_the_probability_of_the_executed_grasp": 15,
+}
+"""Rough seconds of the slowest tests on the 2-core machine (from ``--durations``; only their order matters).
+``make test`` runs two pytest-xdist processes with ``--dist loadgroup --no-loadscope-reorder``: the work units
+(a test, or the tests sharing a module-scoped fixture, see :func:`_fixture_groups`) are handed out longest
+first, so no long unit is left to end the run on one process while the other idles."""
+
+
+def _fixture_groups(items) -> dict:
+    """Each item's group (None: runs alone): tests that share a module-scoped fixture stay on one process, so the
+    fixture is built once (union of all the module fixtures each test uses)."""
+    parent: dict[str, str] = {}
+
+    def find(k: str) -> str:
+        while parent.setdefault(k, k) != k:
+            k = parent[k]
+        return k
+
+    keys = {}
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        defs = info.name2fixturedefs.items() if info is not None else ()
+        ks = [f"{item.path.name}::{name}" for name, fds in defs if fds and fds[-1].scope == "module"]
+        keys[item] = ks
+        for k in ks[1:]:
+            parent[find(k)] = find(ks[0])
+    return {item: (find(ks[0]) if ks else None) for item, ks in keys.items()}
 
 
 def pytest_collection_modifyitems(session, config, items):
-    rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: the rest keep their order
+    groups = _fixture_groups(items)
+    unit = {item: groups[item] or item.nodeid for item in items}
+    cost: dict[str, float] = {}
+    for item in items:
+        cost[unit[item]] = cost.get(unit[item], 0.0) + SECONDS.get(f"{item.path.name}::{item.name}", 0.0)
+        if groups[item] is not None:
+            item.add_marker(pytest.mark.xdist_group(groups[item]))
+    first = {}
+    for i, item in enumerate(items):
+        first.setdefault(unit[item], i)
+    items.sort(key=lambda item: (-cost[unit[item]], first[unit[item]]))  # stable: a unit's tests keep their order
 
 
 def pytest_configure(config):

@@ -392,11 +392,14 @@ def test_one_and_two_workers_give_identical_records(quick_run, tmp_path):
 
 
 @pytest.mark.slow
-def test_ray_backend_on_a_local_instance(quick_run, tmp_path):
+def test_ray_backend_on_a_local_instance(quick_run, tmp_path, monkeypatch):
     try:
         import ray
     except ImportError:
         pytest.skip('ray is not installed (the optional extra: pip install "activegrasp[ray]")')
+    # Ray starts its workers at niceness 15: on a loaded 2-core machine (the other test process, other jobs) the
+    # actor starved, 2 trials took 137-640 s instead of 26 s. Same records either way.
+    monkeypatch.setenv("RAY_worker_niceness", "0")
     ray.init(num_cpus=1, include_dashboard=False, logging_level="WARNING")
     try:
         s = run("quick", ["random+antipodal"], tmp_path, workers=1, backend="ray", progress=False, limit=2)
