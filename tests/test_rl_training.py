@@ -58,6 +58,8 @@ def test_config_errors_name_the_allowed_values():
         RLTrainConfig(workers=0)
     with pytest.raises(ValueError, match=r"unknown RL config key\(s\) \['stepz'\]"):
         RLTrainConfig.from_dict({"stepz": 3})
+    with pytest.raises(ValueError, match="scene_pool must be a directory path"):
+        RLTrainConfig(scene_pool=3)
 
 
 def test_missing_agent_is_a_clear_error(tmp_path):
@@ -71,10 +73,15 @@ def test_missing_agent_is_a_clear_error(tmp_path):
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     """128 steps, then resumed to 224 (one in-process worker; the procedural env with 4 objects, the protocol's
-    2 initial + 2 active views)."""
+    2 initial + 2 active views), on a pool of 8 scenes written first (a reset from a file skips the generation)."""
+    from benchmarks.make_scenes import main as make_scenes
+
+    pool = tmp_path_factory.mktemp("pool")
+    make_scenes(["--object-set", "procedural", "--count", "8", "--first-seed", "1000", "--num-objects", "4",
+                 "--out", str(pool)])
     run = tmp_path_factory.mktemp("rl") / "run"
     cfg = RLTrainConfig(steps=128, workers=1, n_steps=32, batch_size=32, n_epochs=2, seed=3, checkpoint_every=128,
-                        num_objects=4)
+                        num_objects=4, scene_pool=str(pool))
     first = train(cfg, run, progress=False)
     second = train(dataclasses.replace(cfg, steps=224), run, progress=False)
     return run, first, second
@@ -95,6 +102,7 @@ def test_training_writes_checkpoints_logs_and_resumes(trained):
     assert plot(run).stat().st_size > 1000
     with pytest.raises(ValueError, match="started with other settings"):
         train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
+    assert RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())).env_kwargs()["scene_source"] == "pool"
 
 
 @pytest.mark.slow

@@ -52,6 +52,10 @@ class RLTrainConfig:
     """Seeds the agent, each worker's env (``seed + i``) and the scenes."""
     num_objects: int = 10
     """Objects per scene."""
+    scene_pool: str | None = None
+    """Directory of a scene pool (``index.json``, e.g. from ``python -m benchmarks.make_scenes --out DIR``) that
+    the resets draw from, instead of the env's default (its shipped pool where it fits ``num_objects``, else
+    scenes generated at each reset)."""
     view_budget: int = 2
     """Active views per episode (the benchmark protocols use 2; the agent only runs where this matches)."""
     grasp_policy: str = "antipodal"
@@ -93,6 +97,8 @@ class RLTrainConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if self.scene_pool is not None and not isinstance(self.scene_pool, str):
+            raise ValueError(f"scene_pool must be a directory path (str) or None, got {self.scene_pool!r}")
         if isinstance(self.view_budget, bool) or not isinstance(self.view_budget, int) or self.view_budget < 1:
             raise ValueError(f"view_budget must be a positive integer, got {self.view_budget!r}")
 
@@ -102,8 +108,11 @@ class RLTrainConfig:
 
     def env_kwargs(self) -> dict:
         """Keyword arguments of :func:`~policies.rl.view_selection.make_view_selection_env` for one worker."""
-        return {"object_set": self.object_set, "num_objects": self.num_objects, "view_budget": self.view_budget,
-                "grasp_policy": self.grasp_policy, "image_size": self.image_size, "early_grasp": False}
+        kw = {"object_set": self.object_set, "num_objects": self.num_objects, "view_budget": self.view_budget,
+              "grasp_policy": self.grasp_policy, "image_size": self.image_size, "early_grasp": False}
+        if self.scene_pool is not None:
+            kw.update(scene_source="pool", scene_pool=str(self.scene_pool))
+        return kw
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
@@ -290,13 +299,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--grasp-policy", default=None, help=f"grasp policy ending each episode (default {d.grasp_policy})")
     ap.add_argument("--num-objects", type=int, default=None)
+    ap.add_argument("--scene-pool", default=None, help="scene pool directory the resets draw from (default: the env's)")
     ap.add_argument("--n-steps", type=int, default=None, help=f"rollout steps per worker (default {d.n_steps})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     run = Path(a.out)
     base = RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())) if (run / "config.json").exists() else d
     given = {"env": a.env, "steps": a.steps, "workers": a.workers, "seed": a.seed, "grasp_policy": a.grasp_policy,
-             "num_objects": a.num_objects, "n_steps": a.n_steps}
+             "num_objects": a.num_objects, "n_steps": a.n_steps, "scene_pool": a.scene_pool}
     try:
         cfg = dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
         summary = train(cfg, run, progress=not a.no_progress)
