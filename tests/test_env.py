@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import copy
+import gc
 import pickle
 import subprocess
 import sys
@@ -232,7 +233,9 @@ def test_render_rgb_array():
 
 
 def _check_env_without_warnings(env) -> None:
-    """Gymnasium's env checker, with every warning recorded and none allowed."""
+    """Gymnasium's env checker, with every warning recorded and none allowed. Garbage of earlier tests in this
+    process is collected first: its ResourceWarnings (an unclosed file) would otherwise land here."""
+    gc.collect()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)

@@ -271,9 +271,11 @@ def test_maskable_ppo_trains(tmp_path):
         )
         from stable_baselines3.common.logger import configure
 
-        model.set_logger(configure(str(tmp_path), ["csv"]))  # SB3's default logger leaves a folder in /tmp
+        logger = configure(str(tmp_path), ["csv"])  # SB3's default logger leaves a folder in /tmp
+        model.set_logger(logger)
         t0 = time.perf_counter()
         model.learn(total_timesteps=64)
+        logger.close()
         elapsed = time.perf_counter() - t0
         assert model.num_timesteps == 64
         assert len(w.action_log) == 64

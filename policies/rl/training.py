@@ -256,6 +256,7 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
     _write_json(cfg_file, cfg.to_dict())
     torch.set_num_threads(cfg.torch_threads)
     venv = make_workers(cfg, str(run / "monitor.csv") if not resume else str(run / f"monitor_resume{int(time.time())}.csv"))
+    logger = None
     try:
         model = build_model(cfg, venv)
         if resume:
@@ -263,7 +264,8 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
             model.set_parameters(str(run / "agent.zip"), exact_match=True, device="cpu")
             model.num_timesteps = start_steps = int(meta["num_timesteps"])
             wall0 = float(meta.get("train_wall_s", 0.0))
-        model.set_logger(configure(str(run), ["csv", "tensorboard"]) if _has_tensorboard() else configure(str(run), ["csv"]))
+        logger = configure(str(run), ["csv", "tensorboard"]) if _has_tensorboard() else configure(str(run), ["csv"])
+        model.set_logger(logger)
         t0 = time.perf_counter()
         remaining = cfg.steps - start_steps
         if remaining > 0:
@@ -273,6 +275,8 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
         save_agent(run, cfg, model, wall0 + elapsed)
     finally:
         venv.close()
+        if logger is not None:
+            logger.close()  # progress.csv and the event file (SB3 leaves them open)
     done = int(model.num_timesteps) - start_steps
     summary = {"run": str(run), "num_timesteps": int(model.num_timesteps), "steps_this_sitting": done,
                "wall_s_this_sitting": round(elapsed, 2), "steps_per_s": round(done / elapsed, 3) if elapsed > 0 and done else None,
