@@ -347,6 +347,22 @@ class _RayWorker:
         return self.worker.run(method, trial)
 
 
+@contextlib.contextmanager
+def _local_worker_niceness(value: str | None):
+    """A local Ray instance started here runs its workers at ``value`` (Ray's default, 15, starves the trials on a
+    machine doing other work: 137 s against 26 s for 2 quick trials on 2 busy cores). ``RAY_worker_niceness``
+    set by the user wins; None (a cluster address) changes nothing."""
+    key = "RAY_worker_niceness"
+    if value is None or key in os.environ:
+        yield
+        return
+    os.environ[key] = value
+    try:
+        yield
+    finally:
+        os.environ.pop(key, None)
+
+
 def _run_ray(units: list[Unit], ctx: dict, workers: int | None, address: str | None) -> Iterator[dict]:
     """Ray actors (one CPU each), one trial in flight per actor; an actor that dies has its trial recorded as an
     error and is replaced. Uses a Ray already initialised in this process, else ``ray.init(address=...)`` (a
@@ -355,7 +371,8 @@ def _run_ray(units: list[Unit], ctx: dict, workers: int | None, address: str | N
     started = False
     if not ray.is_initialized():
         kw: dict[str, Any] = {"address": address} if address else {"num_cpus": workers or 1}
-        ray.init(include_dashboard=False, logging_level="WARNING", **kw)
+        with _local_worker_niceness(None if address else "0"):
+            ray.init(include_dashboard=False, logging_level="WARNING", **kw)
         started = True
     n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
     n = max(1, min(n, len(units)))

@@ -533,3 +533,18 @@ def test_report_wall_times_and_readme_block(tmp_path):
     bare = tmp_path / "bare.md"
     bare.write_text("no markers\n")
     assert rp.main([str(folder), "--out", str(tmp_path / "out2"), "--no-plots", "--readme", str(bare)]) == 2
+
+
+def test_a_local_ray_instance_runs_its_workers_at_niceness_0(monkeypatch):
+    from benchmarks.runner import _local_worker_niceness
+
+    monkeypatch.delenv("RAY_worker_niceness", raising=False)
+    with _local_worker_niceness("0"):
+        assert os.environ["RAY_worker_niceness"] == "0"
+    assert "RAY_worker_niceness" not in os.environ  # only while ray.init starts the local instance
+    with _local_worker_niceness(None):  # a cluster address: left alone
+        assert "RAY_worker_niceness" not in os.environ
+    monkeypatch.setenv("RAY_worker_niceness", "5")
+    with _local_worker_niceness("0"):  # the user's setting wins
+        assert os.environ["RAY_worker_niceness"] == "5"
+    assert os.environ["RAY_worker_niceness"] == "5"
