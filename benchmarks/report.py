@@ -428,7 +428,7 @@ def sittings_markdown(runs: Sequence[dict]) -> str:
              "sitting; trials per hour = trials / wall time of the sitting):", "",
              "| Methods | trials run | wall time | workers | trials / hour | host, CPUs | finished |", "|---|---|---|---|---|---|---|"]
     for r in runs:
-        note = " (interrupted)" if r.get("interrupted") else ""
+        note = " (killed; to its last trial)" if r.get("recovered") else " (interrupted)" if r.get("interrupted") else ""
         lines.append(f"| {', '.join(r['methods'])}{note} | {r['ran']} | {r['wall_s'] / 60:.1f} min | {r['workers']} | "
                      f"{r['trials_per_hour']:.0f} | {r.get('host', '?')}, {r.get('cpus', '?')} | {r.get('finished_at', '?')} |")
     return "\n".join(lines) + "\n"

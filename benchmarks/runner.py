@@ -611,11 +611,21 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         bar.set_postfix_str(tally.text(), refresh=False)
         n_used = n_workers if backend == "process" else (workers or 0)
         ran, finished = 0, False
+        method_names = [m.name for m in specs]
+        sitting = _Sitting(path, proto.name)
+        sitting.recover()  # a sitting killed before it could log itself (SIGKILL, end of a login session)
+
+        def entry(interrupted: bool) -> dict:
+            return _run_entry(proto.name, method_names, ran, skipped, time.perf_counter() - t0, n_used, backend,
+                              threads, reused, interrupted)
+
         try:
+            sitting.beat(entry(True))
             for rec in stream:
                 rec["trial_hash"] = fingerprints[int(rec["trial"])]
                 results.append(rec)
                 ran += 1
+                sitting.beat(entry(True))
                 tally.add(rec)
                 bar.update(1)
                 bar.set_postfix_str(tally.text())
@@ -625,9 +635,10 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             if hasattr(stream, "close"):
                 stream.close()
             wall = time.perf_counter() - t0
-            # Logged also when the sitting is interrupted (Ctrl-C), so its trials keep their wall time.
-            _log_run(path, proto.name, [m.name for m in specs], ran, skipped, wall, n_used, backend, threads, reused,
-                     interrupted=not finished)
+            # Logged also when the sitting is interrupted (Ctrl-C), so its trials keep their wall time; a sitting
+            # killed outright is logged by the next one from its heartbeat (``_Sitting``).
+            sitting.log(_run_entry(proto.name, method_names, ran, skipped, wall, n_used, backend, threads, reused,
+                                   interrupted=not finished))
     return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend, reused)
 
 
@@ -635,9 +646,9 @@ def _read_all(path: Path) -> list[dict]:
     return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
 
 
-def _log_run(path: Path, protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
-             threads, reused: int = 0, interrupted: bool = False) -> None:
-    """One line per sitting in ``<out>/<protocol>.runs.jsonl`` (how long each took, on which machine)."""
+def _run_entry(protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
+               threads, reused: int = 0, interrupted: bool = False) -> dict:
+    """A sitting's line of ``<out>/<protocol>.runs.jsonl``: how long it took, on which machine."""
     entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "reused": reused,
              "wall_s": round(wall, 2),
              "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
@@ -645,8 +656,44 @@ def _log_run(path: Path, protocol: str, methods: list[str], ran: int, skipped: i
              "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version()}
     if interrupted:
         entry["interrupted"] = True
-    with open(path.with_name(f"{protocol}.runs.jsonl"), "a") as f:
-        f.write(json.dumps(entry) + "\n")
+    return entry
+
+
+class _Sitting:
+    """One line per sitting in ``<out>/<protocol>.runs.jsonl``, and a heartbeat for sittings that are killed.
+
+    While a sitting runs, ``<protocol>.sitting.json`` holds the line it would log if it stopped now (rewritten
+    atomically after each trial). A normal or interrupted (Ctrl-C) end logs the line and removes the heartbeat;
+    a SIGKILL leaves it behind, and the next sitting on the same results file (which holds its lock, so no other
+    run is writing) logs it as interrupted, up to its last finished trial."""
+
+    def __init__(self, results_path: Path, protocol: str):
+        self.runs = results_path.with_name(f"{protocol}.runs.jsonl")
+        self.heartbeat = results_path.with_name(f"{protocol}.sitting.json")
+
+    def recover(self) -> None:
+        if not self.heartbeat.exists():
+            return
+        try:
+            entry = json.loads(self.heartbeat.read_text())
+        except (OSError, ValueError):
+            entry = None  # unreadable (killed mid-write cannot happen with the rename, but a disk can fill)
+        if isinstance(entry, dict):
+            self._append({**entry, "interrupted": True, "recovered": True})
+        self.heartbeat.unlink(missing_ok=True)
+
+    def beat(self, entry: dict) -> None:
+        tmp = self.heartbeat.with_name(self.heartbeat.name + ".tmp")
+        tmp.write_text(json.dumps(entry))
+        os.replace(tmp, self.heartbeat)
+
+    def log(self, entry: dict) -> None:
+        self._append(entry)
+        self.heartbeat.unlink(missing_ok=True)
+
+    def _append(self, entry: dict) -> None:
+        with open(self.runs, "a") as f:
+            f.write(json.dumps(entry) + "\n")
 
 
 class _Tally:

@@ -328,10 +328,11 @@ def test_kill_minus_9_and_resume(tmp_path):
            "--out", str(out), "--workers", "1", "--no-progress", "--no-table"]
     proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     path = out / "killme.jsonl"
+    heartbeat = out / "killme.sitting.json"
     try:
         deadline = time.time() + 150
         while time.time() < deadline and proc.poll() is None:
-            if path.exists() and path.read_text().count("\n") >= 1:
+            if heartbeat.exists() and json.loads(heartbeat.read_text())["ran"] >= 1:
                 break
             time.sleep(0.2)
         assert proc.poll() is None, f"the run ended before it was killed: {proc.stderr.read().decode()[-2000:]}"
@@ -350,6 +351,13 @@ def test_kill_minus_9_and_resume(tmp_path):
     keys = [(json.loads(x)["method"], json.loads(x)["trial"]) for x in lines]
     assert sorted(keys) == [("random+antipodal", i) for i in range(3)]  # none lost, none twice
     assert all(json.loads(x)["outcome"] in OUTCOMES for x in lines)
+    # The killed sitting is logged by the next one from its heartbeat, up to its last finished trial.
+    killed, resumed = [json.loads(x) for x in (out / "killme.runs.jsonl").read_text().splitlines()]
+    assert killed["recovered"] is True and killed["interrupted"] is True and killed["wall_s"] > 0
+    assert 1 <= killed["ran"] <= len(first)
+    assert resumed["ran"] == summary.ran and "interrupted" not in resumed
+    assert not heartbeat.exists()
+    assert "(killed; to its last trial)" in rp.sittings_markdown([killed])
 
 
 def test_a_trial_that_raises_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
