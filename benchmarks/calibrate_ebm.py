@@ -3,9 +3,8 @@
 The model's probabilities must be calibrated *in the simulator*: a top-ranked grasp given p_S = 0.7 should
 succeed 70 % of the time when the env executes it. Temperature scaling on the labelled grasps of the
 validation split is not enough for that: the grasps the policy executes are the best of 512 Langevin samples
-(selected for high p_S), on the env's views, executed by the arm. So this script runs that exact pipeline on
-scenes of a **training-distribution** env (procedural objects by default; never the YCB test objects): reset
-(the 2 fixed initial views), the ``ebm`` policy's ranked grasps, execution; it keeps the executed row's
+(selected for high p_S), on the env's views, executed by the arm. So this script runs that exact pipeline:
+reset (the 2 fixed initial views), the ``ebm`` policy's ranked grasps, execution; it keeps the executed row's
 logits (before any temperature) and outcome (Invalid trials, where no row was executed, are skipped), fits
 the **calibration temperature** T_cal by the outcomes' negative log-likelihood, and writes the model with
 ``meta["calibration_temperature"] = T_cal``: the policy then reports (and ranks by) p_S at T_cal, while its
@@ -13,7 +12,20 @@ Langevin sampling keeps the energy's own temperature (calibration does not blur 
 writes T_cal onto another file with the same weights (e.g. one whose energy temperature was fitted on the
 val split). Every trial is appended to ``--jsonl``; a rerun with the same file resumes (and only refits).
 
+Where the grasps come from (``--env``, ``--setting``, ``--seed``):
+
+* ``ActiveGrasp-Procedural-v0`` (the default): training-distribution objects, the env's seeded scenes;
+* ``ActiveGrasp-YCB-v0``: the YCB objects, with ``--setting clutter`` (the env's seeded 10-object scenes),
+  ``isolated`` (one object alone, cycling through the 30, a seeded yaw; as in :mod:`benchmarks.grasp_compare`)
+  or ``mixed`` (even trials isolated, odd ones clutter). Pick seeds disjoint from every evaluation: the
+  benchmark's scene files are seeds 0-19, ``grasp_compare`` uses 0-159; 7000 and up are free. The YCB objects
+  are the same 30 that are evaluated on (there are no others), so a YCB calibration is *in-domain*: the
+  script therefore also reports a 2-fold **object-held-out** check (T fitted on the grasps of half the
+  objects, ECE measured on the other half's), which says how much of the gain survives on unseen objects.
+
     python -m benchmarks.calibrate_ebm --model assets/models/ebm_uncalibrated.pt --trials 60 --out assets/models/ebm.pt
+    python -m benchmarks.calibrate_ebm --model assets/models/ebm_uncalibrated.pt --env ActiveGrasp-YCB-v0 \
+        --setting mixed --seed 7000 --trials 120 --jsonl results/calibration/ycb_trials.jsonl --out assets/models/ebm_ycbcal.pt
 """
 from __future__ import annotations
 
@@ -43,6 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--model", default="assets/models/ebm_uncalibrated.pt", help="the model to calibrate (its temperature is replaced)")
     ap.add_argument("--env", default="ActiveGrasp-Procedural-v0", help="a training-distribution env (not the YCB test objects)")
     ap.add_argument("--trials", type=int, default=60)
+    ap.add_argument("--setting", choices=SETTINGS, default="clutter",
+                    help="YCB env only: clutter (seeded 10-object scenes), isolated (one object alone) or mixed (alternating)")
     ap.add_argument("--seed", type=int, default=5000, help="first env seed (disjoint from the benchmark's)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--jsonl", default="results/calibration/trials.jsonl")
@@ -62,19 +76,26 @@ def main(argv: list[str] | None = None) -> int:
             except json.JSONDecodeError:
                 continue  # a partly written last line
             done[r["seed"]] = r
-    env = gym.make(a.env, view_budget=0)
+    ycb = "YCB" in a.env
+    if a.setting != "clutter" and not ycb:
+        raise SystemExit(f"--setting {a.setting} needs the YCB env (--env ActiveGrasp-YCB-v0); {a.env} has only its seeded scenes")
+    envs = {"clutter": gym.make(a.env, view_budget=0)}
+    if a.setting != "clutter":
+        envs["isolated"] = gym.make(a.env, view_budget=0, num_objects=1)
     t0 = time.perf_counter()
     try:
         with path.open("a") as fh:
-            for s in tqdm(range(a.seed, a.seed + a.trials), desc="calibration trials", unit="trial"):
+            for s, setting, options in tqdm(list(trial_plan(a.setting, a.seed, a.trials, envs)), desc="calibration trials", unit="trial"):
                 if s in done:
                     continue
-                obs, info = env.reset(seed=s)
+                env = envs[setting]
+                obs, info = env.reset(seed=s, options=options)
                 views = views_from_observation(obs)
                 rows, p = policy.predict(views, env.unwrapped.max_grasps, seed=s)
                 _, _, _, _, end = env.step((1, rows))
                 k = end["executed_index"]
-                rec = {"seed": s, "target": info["target_name"], "outcome": end["outcome"], "executed_index": k, "logits": None}
+                rec = {"seed": s, "env": a.env, "setting": setting, "target": info["target_name"], "outcome": end["outcome"],
+                       "executed_index": k, "logits": None}
                 if k >= 0:
                     with torch.no_grad():
                         pts = torch.as_tensor(np.asarray(_model_points(views), np.float32))[None]
@@ -86,13 +107,15 @@ def main(argv: list[str] | None = None) -> int:
                 fh.flush()
                 done[s] = rec
     finally:
-        env.close()
+        for env in envs.values():
+            env.close()
     used = [done[s] for s in range(a.seed, a.seed + a.trials) if s in done and done[s]["logits"] is not None]
     if len(used) < 10:
         raise SystemExit(f"only {len(used)} executed grasps: too few to fit a temperature")
     logits = torch.tensor([r["logits"] for r in used], dtype=torch.float64)
     y = np.array([r["outcome"] == "success" for r in used])
-    t_old = float(model.temperature.detach())
+    # the temperature the sampled grasps were ranked and reported at: the model's calibration one if it has one
+    t_old = float(model.calibration_temperature or model.temperature.detach())
     t_new = fit_temperature(logits, y)
     before, after = probabilities(logits, t_old), probabilities(logits, t_new)
     base = a.apply_to or a.model
@@ -101,8 +124,9 @@ def main(argv: list[str] | None = None) -> int:
     if any(not torch.equal(x, y_) for (k, x), y_ in zip(target.net.state_dict().items(), model.net.state_dict().values())):
         raise SystemExit(f"--apply-to {base}: its weights differ from {a.model}'s, whose logits were fitted")
     meta = dict(state.get("meta") or {})
+    where = a.env if not ycb else f"{a.env} ({a.setting} scenes)"
     meta.update(calibration_temperature=t_new,
-                calibration_source=(f"fitted by NLL on {len(used)} top-ranked grasps executed by the arm in {a.env} "
+                calibration_source=(f"fitted by NLL on {len(used)} top-ranked grasps executed by the arm in {where} "
                                     f"(seeds {a.seed}-{a.seed + a.trials - 1}, sampled by {a.model} at T={t_old:.3f}; "
                                     f"success rate {y.mean():.2f}); benchmarks/calibrate_ebm.py"))
     save_checkpoint(a.out, target, state["network_config"], state["step"], meta=meta)
@@ -110,7 +134,61 @@ def main(argv: list[str] | None = None) -> int:
           f"T_cal = {t_new:.3f} (energy temperature of {base}: {float(target.temperature.detach()):.3f}); on these grasps: "
           f"mean p_S {before.mean():.2f} -> {after.mean():.2f}, ECE {ece(before, y):.3f} -> {ece(after, y):.3f}; "
           f"wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
+    folds = object_folds([r["target"] for r in used])
+    if folds is not None:
+        for line in held_out_report(logits, y, folds, t_old):
+            print(line)
     return 0
+
+
+SETTINGS = ("clutter", "isolated", "mixed")
+
+
+def trial_plan(setting: str, seed: int, n: int, envs: dict):
+    """(seed, setting, reset options) of the ``n`` trials from ``seed``: the env's seeded scenes, or (YCB) one
+    object alone cycling through the set with a seeded yaw, or both alternating (even trials isolated)."""
+    from benchmarks.grasp_compare import trials
+
+    if setting == "clutter":
+        return [(s, "clutter", None) for s in range(seed, seed + n)]
+    env = envs["isolated"]
+    names = sorted(env.unwrapped.world.objects.names())
+    iso = [(s, opts(env)) for _, s, opts in trials("isolated", n, seed, names)]
+    if setting == "isolated":
+        return [(s, "isolated", o) for s, o in iso]
+    return [(s, "isolated", o) if (s - seed) % 2 == 0 else (s, "clutter", None) for s, o in iso]
+
+
+def object_folds(targets: list[str]) -> np.ndarray | None:
+    """Fold (0 or 1) of each grasp by its target object (sorted names, alternating), or None under 4 objects."""
+    names = sorted(set(targets))
+    if len(names) < 4:
+        return None
+    fold = {n: i % 2 for i, n in enumerate(names)}
+    return np.array([fold[t] for t in targets])
+
+
+def held_out_report(logits, y: np.ndarray, folds: np.ndarray, t_old: float) -> list[str]:
+    """Per fold: T fitted on the other fold's objects, and the ECE on this fold's grasps before and after."""
+    from policies.grasping.ebm.calibration import ece, fit_temperature, probabilities
+
+    out = []
+    for f in (0, 1):
+        test, train = folds == f, folds != f
+        if train.sum() < 10 or test.sum() == 0:
+            continue
+        t = fit_temperature(logits[torch_mask(train)], y[train])
+        p_old, p_new = probabilities(logits[torch_mask(test)], t_old), probabilities(logits[torch_mask(test)], t)
+        out.append(f"object-held-out fold {f}: T fitted on {int(train.sum())} grasps of the other objects = {t:.3f}; "
+                   f"on this fold's {int(test.sum())} grasps (SR {y[test].mean():.2f}): mean p_S {p_old.mean():.2f} -> "
+                   f"{p_new.mean():.2f}, ECE {ece(p_old, y[test]):.3f} -> {ece(p_new, y[test]):.3f}")
+    return out
+
+
+def torch_mask(mask: np.ndarray):
+    import torch
+
+    return torch.as_tensor(mask, dtype=torch.bool)
 
 
 if __name__ == "__main__":

@@ -34,6 +34,7 @@ SECONDS = {
     "test_gsmap_ranking.py::test_default_resolution_ranks_like_128px": 18,
     "test_env.py::test_check_env_procedural_without_warnings": 15,
     "test_runner.py::test_ebm_method_records_the_probability_of_the_executed_grasp": 15,
+    "test_calibrate_ebm.py::test_one_real_isolated_ycb_trial_is_recorded_and_resumed": 25,
 }
 """Rough seconds of the slowest tests on the 2-core machine (from ``--durations``; only their order matters).
 ``make test`` runs two pytest-xdist processes with ``--dist loadgroup --no-loadscope-reorder``: the work units
