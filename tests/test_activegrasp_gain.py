@@ -37,6 +37,21 @@ def test_information_gain_formula():
     assert float(information_gain(hx, hd, torch.zeros_like(grad), lam).min()) > 0
     zero = {k: torch.zeros_like(t) for k, t in hx.items()}
     assert float(information_gain(zero, hd, grad, lam).abs().max()) == 0.0
+    # the lambda term on the means only: the other parameters drop out (their grad_eta is zero)
+    m = hd["constrained"][:, None]
+    want_means = torch.stack([0.5 * ((grad ** 2 + lam) * (1 / hd["means"] - 1 / (hd["means"] + hx["means"][x])) * m).sum()
+                              for x in range(v)])
+    torch.testing.assert_close(information_gain(hx, hd, grad, lam, ("means",)), want_means)
+    assert float(information_gain(hx, hd, torch.zeros_like(grad), lam, ("means",)).min()) > 0
+
+
+def test_lambda_parameters_are_checked():
+    assert GainConfig(lambda_parameters=("means", "sh0")).lambda_parameters == ("means", "sh0")
+    with pytest.raises(ValueError, match="did you mean 'opacity_logits'"):
+        GainConfig(lambda_parameters=("opacity_logit",))
+    for bad in ((), "means"):
+        with pytest.raises(ValueError, match="non-empty tuple"):
+            GainConfig(lambda_parameters=bad)
 
 
 class ToyGraspModel(nn.Module):

@@ -58,6 +58,9 @@ def test_registry_names_and_construction():
     assert make_selector(sel) is sel  # an instance passes through
     assert isinstance(make_selector("breyer", downsample=4), BreyerSelector)
     assert make_selector("breyer", downsample=4).config.downsample == 4
+    means = make_selector("activegrasp-means", threads=1)  # the variant: lambda on the means only, overrides still apply
+    assert means.name == "activegrasp-means" and means.config.gain.lambda_parameters == ("means",)
+    assert means.config.threads == 1 and make_selector("activegrasp").config.gain.lambda_parameters is None
     assert selector_class("policies.views.random:RandomViewSelector") is RandomViewSelector  # by import path
     with pytest.raises(TypeError, match="could not construct selector 'random'"):
         make_selector("random", no_such_option=1)

@@ -98,3 +98,18 @@ class ActiveGraspSelector(MapSelector):
         self.last_info = {"eta": info["eta"], "mean_p_success": info["mean_p_success"]}
         self.last_timings = {"map_update": t1 - t0, **{k: info[k] for k in ("grasp_sampling", "grad_eta", "fisher", "gain")}}
         return scores
+
+
+class ActiveGraspMeansSelector(ActiveGraspSelector):
+    """ActiveGrasp with the lambda I term on the means only (``GainConfig(lambda_parameters=("means",))``), the
+    parameters grad_eta lives on. **Not the paper's form** (its lambda I runs over every parameter): on our maps
+    that form ranks candidates by the opacity logits' uncertainty alone, 99.8 % of the gain, so the grasp model
+    has no say; in this variant the grasp term is a third of the best candidate's gain and the choice differs in
+    7 of 8 decisions (``python -m benchmarks.gain_terms``, ``docs/view_selectors.md``)."""
+
+    name = "activegrasp-means"
+
+    def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
+        if config is None:
+            config = ActiveGraspConfig(gain=GainConfig(lambda_parameters=("means",)))
+        super().__init__(config, model, **overrides)

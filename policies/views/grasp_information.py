@@ -19,6 +19,7 @@ map's grasp points (held fixed), then one backward pass through p_S at those gra
 """
 from __future__ import annotations
 
+import difflib
 import time
 from dataclasses import dataclass, field
 
@@ -46,6 +47,24 @@ class GainConfig:
     """How the grasp model's input points are drawn from the map."""
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     """Langevin sampling of the grasps that estimate grad_eta (512 by default)."""
+    lambda_parameters: tuple[str, ...] | None = None
+    """The map parameters the lambda I term runs over: None for every one (the paper's form, the default), or
+    a subset of ``PARAM_NAMES``. On our maps the opacity logits' term outweighs the grasp term by about six
+    orders of magnitude (their precision is tiny where opacities saturate), so with every parameter the
+    ranking is the lambda term's alone and the grasp model has no say (``python -m benchmarks.gain_terms``,
+    ``docs/views/activegrasp.md``); ``("means",)`` keeps lambda only where grad_eta lives."""
+
+    def __post_init__(self) -> None:
+        if self.lambda_parameters is None:
+            return
+        if isinstance(self.lambda_parameters, str) or not self.lambda_parameters:
+            raise ValueError(f"lambda_parameters must be None or a non-empty tuple of {list(PARAM_NAMES)}, "
+                             f"got {self.lambda_parameters!r}")
+        for name in self.lambda_parameters:
+            if name not in PARAM_NAMES:
+                close = difflib.get_close_matches(str(name), PARAM_NAMES, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ValueError(f"lambda_parameters: unknown map parameter {name!r}{hint}; allowed: {list(PARAM_NAMES)}")
 
 
 def model_points(gmap, cfg: PointsConfig, means: torch.Tensor) -> tuple[torch.Tensor, object]:
@@ -83,9 +102,10 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
 
 
 def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, torch.Tensor], grad_means: torch.Tensor,
-                     hessian_lambda: float = 1e-4) -> torch.Tensor:
+                     hessian_lambda: float = 1e-4, lambda_parameters: tuple[str, ...] | None = None) -> torch.Tensor:
     """(V,) I(x) for candidate Fishers ``candidate`` (tensors leading with V) given H_D ``precision`` and
-    grad_eta on the means (N, 3) (zero on every other parameter)."""
+    grad_eta on the means (N, 3) (zero on every other parameter); the lambda term over ``lambda_parameters``
+    (None: every parameter)."""
     mask = precision.get("constrained")
     total = None
     for name in PARAM_NAMES:
@@ -94,7 +114,8 @@ def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, to
         hd, hx = precision[name][None], candidate[name]
         reduction = 1.0 / hd - 1.0 / (hd + hx)
         g2 = (grad_means ** 2)[None] if name == "means" else torch.zeros_like(hd)
-        r = (g2 + hessian_lambda) * reduction
+        lam = hessian_lambda if lambda_parameters is None or name in lambda_parameters else 0.0
+        r = (g2 + lam) * reduction
         if mask is not None:
             r = r * (mask[None, :, None] if r.ndim == 3 else mask[None])
         s = 0.5 * r.reshape(r.shape[0], -1).sum(1)
@@ -115,6 +136,6 @@ def activegrasp_scores(model, gmap, taken_views, candidate_poses: np.ndarray, in
     hd = training_precision(gmap, taken_views, cfg.fisher, render_cfg)
     hx = candidate_fisher(gmap, candidate_poses, intrinsics, cfg.fisher, render_cfg)
     t1 = time.perf_counter()
-    gain = information_gain(hx, hd, grad, cfg.hessian_lambda)
+    gain = information_gain(hx, hd, grad, cfg.hessian_lambda, cfg.lambda_parameters)
     info.update(fisher=t1 - t0, gain=time.perf_counter() - t1)
     return gain.detach().double().numpy(), info

@@ -9,6 +9,7 @@ name                  class                                               module
 ``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
 ``activegrasp``       ``ActiveGraspSelector``                             ``policies.views.activegrasp``
+``activegrasp-means`` ``ActiveGraspMeansSelector`` (lambda on the means)  ``policies.views.activegrasp``
 ``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent)
 ====================  ==================================================  ==========================================
 
@@ -32,6 +33,7 @@ _BUILTIN: dict[str, str] = {
     "fisherrf": "policies.views.fisherrf:FisherRFSelector",
     "breyer": "policies.views.breyer:BreyerSelector",
     "activegrasp": "policies.views.activegrasp:ActiveGraspSelector",
+    "activegrasp-means": "policies.views.activegrasp:ActiveGraspMeansSelector",
 }
 _REGISTRY: dict[str, type[ViewSelector] | str] = dict(_BUILTIN)
 RL_PREFIX = "rl:"
