@@ -59,33 +59,43 @@ def main(argv: list[str] | None = None) -> int:
                     help="YCB env only: clutter (seeded 10-object scenes), isolated (one object alone) or mixed (alternating)")
     ap.add_argument("--seed", type=int, default=5000, help="first env seed (disjoint from the benchmark's)")
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--jsonl", default="results/calibration/trials.jsonl")
+    ap.add_argument("--jsonl", nargs="+", default=["results/calibration/trials.jsonl"],
+                    help="trial records: new trials are appended to the first file; every file is read (resume, --fit-only)")
+    ap.add_argument("--fit-only", action="store_true",
+                    help="run no trial: fit on every executed grasp of the --jsonl files (e.g. shards run side by side)")
     ap.add_argument("--apply-to", default=None, help="write T_cal onto this model file's weights and energy (default: --model)")
     ap.add_argument("--out", required=True, help="the calibrated model file to write")
     a = ap.parse_args(argv)
     torch.set_num_threads(a.threads)
     policy = EBMGraspPolicy(a.model)
     model = policy.model
-    path = Path(a.jsonl)
+    path = Path(a.jsonl[0])
     path.parent.mkdir(parents=True, exist_ok=True)
     done = {}
-    if path.exists():
-        for line in path.read_text().splitlines():
+    for f in map(Path, a.jsonl):
+        if not f.exists():
+            if a.fit_only:
+                raise SystemExit(f"--fit-only: {f} does not exist")
+            continue
+        for line in f.read_text().splitlines():
             try:
                 r = json.loads(line)
             except json.JSONDecodeError:
                 continue  # a partly written last line
+            if r.get("env", a.env) != a.env:
+                raise SystemExit(f"{f}: seed {r['seed']} was run in {r['env']}, this calibration is in {a.env}")
             done[r["seed"]] = r
     ycb = "YCB" in a.env
     if a.setting != "clutter" and not ycb:
         raise SystemExit(f"--setting {a.setting} needs the YCB env (--env ActiveGrasp-YCB-v0); {a.env} has only its seeded scenes")
-    envs = {"clutter": gym.make(a.env, view_budget=0)}
-    if a.setting != "clutter":
+    envs = {} if a.fit_only else {"clutter": gym.make(a.env, view_budget=0)}
+    if a.setting != "clutter" and not a.fit_only:
         envs["isolated"] = gym.make(a.env, view_budget=0, num_objects=1)
     t0 = time.perf_counter()
     try:
         with path.open("a") as fh:
-            for s, setting, options in tqdm(list(trial_plan(a.setting, a.seed, a.trials, envs)), desc="calibration trials", unit="trial"):
+            plan = [] if a.fit_only else trial_plan(a.setting, a.seed, a.trials, envs)
+            for s, setting, options in tqdm(list(plan), desc="calibration trials", unit="trial", disable=a.fit_only):
                 if s in done:
                     continue
                 env = envs[setting]
@@ -109,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         for env in envs.values():
             env.close()
-    used = [done[s] for s in range(a.seed, a.seed + a.trials) if s in done and done[s]["logits"] is not None]
+    seeds = sorted(done) if a.fit_only else [s for s in range(a.seed, a.seed + a.trials) if s in done]
+    used = [done[s] for s in seeds if done[s]["logits"] is not None]
     if len(used) < 10:
         raise SystemExit(f"only {len(used)} executed grasps: too few to fit a temperature")
     logits = torch.tensor([r["logits"] for r in used], dtype=torch.float64)
@@ -124,13 +135,15 @@ def main(argv: list[str] | None = None) -> int:
     if any(not torch.equal(x, y_) for (k, x), y_ in zip(target.net.state_dict().items(), model.net.state_dict().values())):
         raise SystemExit(f"--apply-to {base}: its weights differ from {a.model}'s, whose logits were fitted")
     meta = dict(state.get("meta") or {})
-    where = a.env if not ycb else f"{a.env} ({a.setting} scenes)"
+    settings = sorted({r.get("setting", "clutter") for r in used})
+    where = a.env if not ycb else f"{a.env} ({' + '.join(settings)} scenes)"
+    span = f"{len(seeds)} trials, seeds {_ranges(seeds)}"
     meta.update(calibration_temperature=t_new,
                 calibration_source=(f"fitted by NLL on {len(used)} top-ranked grasps executed by the arm in {where} "
-                                    f"(seeds {a.seed}-{a.seed + a.trials - 1}, sampled by {a.model} at T={t_old:.3f}; "
+                                    f"({span}, sampled by {a.model} at T={t_old:.3f}; "
                                     f"success rate {y.mean():.2f}); benchmarks/calibrate_ebm.py"))
     save_checkpoint(a.out, target, state["network_config"], state["step"], meta=meta)
-    print(f"{len(used)} executed grasps of {a.trials} trials, success rate {y.mean():.2f}; "
+    print(f"{len(used)} executed grasps of {len(seeds)} trials, success rate {y.mean():.2f}; "
           f"T_cal = {t_new:.3f} (energy temperature of {base}: {float(target.temperature.detach()):.3f}); on these grasps: "
           f"mean p_S {before.mean():.2f} -> {after.mean():.2f}, ECE {ece(before, y):.3f} -> {ece(after, y):.3f}; "
           f"wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
@@ -142,6 +155,18 @@ def main(argv: list[str] | None = None) -> int:
 
 
 SETTINGS = ("clutter", "isolated", "mixed")
+
+
+def _ranges(seeds: list[int]) -> str:
+    """``[1, 2, 3, 7, 8]`` -> ``"1-3, 7-8"``."""
+    out, start = [], None
+    for i, s in enumerate(seeds):
+        if start is None:
+            start = s
+        if i + 1 == len(seeds) or seeds[i + 1] != s + 1:
+            out.append(f"{start}-{s}" if s != start else str(s))
+            start = None
+    return ", ".join(out)
 
 
 def trial_plan(setting: str, seed: int, n: int, envs: dict):

@@ -56,3 +56,35 @@ def test_one_real_isolated_ycb_trial_is_recorded_and_resumed(ycb_dir, tmp_path):
     with pytest.raises(SystemExit, match="too few"):
         cal.main(args)  # resumed: the trial is not run again
     assert len(jsonl.read_text().splitlines()) == 1 and not out.exists()
+
+
+def test_ranges():
+    assert cal._ranges([1, 2, 3, 7, 8, 10]) == "1-3, 7-8, 10" and cal._ranges([]) == ""
+
+
+def test_fit_only_fits_on_the_records_of_several_files(tmp_path, capsys):
+    """Two shards' records (as from two processes side by side): --fit-only runs nothing, fits on all of them
+    and writes the temperature and where it came from into the checkpoint."""
+    from policies.grasping.ebm.checkpoint import read_checkpoint
+    from policies.grasping.ebm.policy import load_model
+
+    rng = np.random.default_rng(1)
+    logits = rng.normal([4.0, 0.0], [3.0, 2.0], size=(60, 2))
+    y = rng.random(60) < probabilities(torch.tensor(logits), 2.5)
+    files = [tmp_path / "a.jsonl", tmp_path / "b.jsonl"]
+    for f, seeds in zip(files, (range(7000, 7030), range(7160, 7190))):
+        f.write_text("".join(json.dumps({"seed": s, "env": "ActiveGrasp-YCB-v0", "setting": "isolated" if s % 2 == 0 else "clutter",
+                                         "target": f"obj{s % 6}", "outcome": "success" if y[i] else "drop", "executed_index": 0,
+                                         "logits": logits[i].tolist()}) + "\n"
+                             for s, i in zip(seeds, range(len(seeds)) if f.name == "a.jsonl" else range(30, 60))))
+    out = tmp_path / "cal.pt"
+    assert cal.main(["--model", "assets/models/ebm.pt", "--env", "ActiveGrasp-YCB-v0", "--fit-only",
+                     "--jsonl", *map(str, files), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "60 executed grasps of 60 trials" in printed and "object-held-out fold 0" in printed
+    t = load_model(out).calibration_temperature
+    assert 1.8 < t < 3.5
+    src = read_checkpoint(out)["meta"]["calibration_source"]
+    assert "seeds 7000-7029, 7160-7189" in src and "clutter + isolated scenes" in src
+    with pytest.raises(SystemExit, match="was run in ActiveGrasp-YCB-v0"):
+        cal.main(["--model", "assets/models/ebm.pt", "--fit-only", "--jsonl", str(files[0]), "--out", str(out)])
