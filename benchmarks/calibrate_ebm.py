@@ -46,7 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     from activegrasp_env.observation import views_from_observation
     from benchmarks.grasp_compare import _model_points
     from policies.grasping.ebm import se3
-    from policies.grasping.ebm.calibration import ece, fit_temperature, probabilities
+    from policies.grasping.ebm.calibration import ece, ece_floor, fit_temperature, probabilities
     from policies.grasping.ebm.checkpoint import read_checkpoint, save_checkpoint
     from policies.grasping.ebm.losses import sigma_of
     from policies.grasping.ebm.policy import EBMGraspPolicy, load_model
@@ -145,7 +145,8 @@ def main(argv: list[str] | None = None) -> int:
     save_checkpoint(a.out, target, state["network_config"], state["step"], meta=meta)
     print(f"{len(used)} executed grasps of {len(seeds)} trials, success rate {y.mean():.2f}; "
           f"T_cal = {t_new:.3f} (energy temperature of {base}: {float(target.temperature.detach()):.3f}); on these grasps: "
-          f"mean p_S {before.mean():.2f} -> {after.mean():.2f}, ECE {ece(before, y):.3f} -> {ece(after, y):.3f}; "
+          f"mean p_S {before.mean():.2f} -> {after.mean():.2f}, ECE {ece(before, y):.3f} -> {ece(after, y):.3f} "
+          f"(a perfectly calibrated model would show {ece_floor(after)[0]:.3f} here); "
           f"wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
     folds = object_folds([r["target"] for r in used])
     if folds is not None:

@@ -10,7 +10,9 @@ ranked rows with the Franka arm. Two settings:
 It prints, per setting and policy, Success / Drop / Fail / Invalid, SR with its 95 % Wilson interval, the
 trials where one policy succeeds and the other does not, and, for policies with probabilities (``ebm``),
 **ECE(Bullet)**: the predicted p_S of each executed row against its outcome (15 equal-width bins; Invalid
-trials, where no row was executed, have no confidence to judge). ``--out`` writes every trial as JSONL.
+trials, where no row was executed, have no confidence to judge), next to **ECE if calibrated**: the median
+(95th percentile) ECE a perfectly calibrated model would show at the same confidences and sample size
+(``calibration.ece_floor``; at ~100 grasps it is near 0.08, so smaller differences are noise). ``--out`` writes every trial as JSONL.
 
     python -m benchmarks.grasp_compare --isolated 30 --clutter 40 --policies ebm antipodal
     python -m benchmarks.grasp_compare --policies ebm antipodal --rescore uncalibrated=assets/models/ebm_uncalibrated.pt
@@ -155,7 +157,7 @@ def _model_points(views):
 
 def report(records: list[dict]) -> str:
     """The Markdown tables of a list of trial records."""
-    from policies.grasping.ebm.calibration import ece
+    from policies.grasping.ebm.calibration import ece, ece_floor
 
     lines = []
     for setting in dict.fromkeys(r["setting"] for r in records):
@@ -163,8 +165,8 @@ def report(records: list[dict]) -> str:
         pols = list(dict.fromkeys(r["policy"] for r in rs))
         n_trials = len({r["trial"] for r in rs})
         lines += [f"**{setting}** ({n_trials} trials)", "",
-                  "| policy | Success | Drop | Fail | Invalid | SR (95 % CI) | ECE(Bullet) | mean p_S executed | decision s (median) |",
-                  "|---|---|---|---|---|---|---|---|---|"]
+                  "| policy | Success | Drop | Fail | Invalid | SR (95 % CI) | ECE(Bullet) | ECE if calibrated | mean p_S executed | decision s (median) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for q in pols:
             mine = [r for r in rs if r["policy"] == q]
             c = {o: sum(r["outcome"] == o for r in mine) for o in OUTCOMES}
@@ -172,8 +174,10 @@ def report(records: list[dict]) -> str:
             conf = [(r["p_success"], r["outcome"] == "success") for r in mine if r["p_success"] is not None]
             e = f"{ece(np.array([a for a, _ in conf]), np.array([b for _, b in conf])):.3f} ({len(conf)})" if conf else "-"
             mp = f"{np.mean([a for a, _ in conf]):.2f}" if conf else "-"
+            fl = "{:.3f} ({:.3f})".format(*ece_floor(np.array([a for a, _ in conf]))) if conf else "-"
             lines.append(f"| {q} | {c['success']} | {c['drop']} | {c['fail']} | {c['invalid']} | "
-                         f"{c['success'] / len(mine):.2f} ({lo:.2f}-{hi:.2f}) | {e} | {mp} | {np.median([r['decision_s'] for r in mine]):.2f} |")
+                         f"{c['success'] / len(mine):.2f} ({lo:.2f}-{hi:.2f}) | {e} | {fl} | {mp} | "
+                         f"{np.median([r['decision_s'] for r in mine]):.2f} |")
         for q in pols:
             mine = [r for r in rs if r["policy"] == q and r.get("p_rescored")]
             for alt in dict.fromkeys(a for r in mine for a in r["p_rescored"]):

@@ -357,3 +357,14 @@ def test_calibration_temperature_changes_reported_probabilities_not_the_energy(t
     save_checkpoint(tmp_path / "bad.pt", model, asdict(SMALL_NET), 1, meta={"calibration_temperature": -1})
     with pytest.raises(ValueError, match="calibration_temperature must be a positive number"):
         load_model(tmp_path / "bad.pt")
+
+
+def test_ece_floor_of_a_calibrated_model_shrinks_with_the_sample():
+    from policies.grasping.ebm.calibration import ece_floor
+
+    rng = np.random.default_rng(0)
+    small, large = rng.uniform(0.5, 1.0, 60), rng.uniform(0.5, 1.0, 6000)
+    med_s, p95_s = ece_floor(small, draws=400)
+    med_l, _ = ece_floor(large, draws=100)
+    assert 0.05 < med_s < p95_s < 0.25 and med_l < 0.02  # ~1 / sqrt(n) per bin
+    assert np.isnan(ece_floor(np.array([]))[0])

@@ -2,7 +2,8 @@
 
 ``split_scores`` gives p_S of every labelled grasp of a split at the smallest noise level; ``ece`` is the
 expected calibration error with equal-width bins (each bin's mean confidence against its accuracy,
-weighted by its share of grasps); ``fit_temperature`` fits the model's temperature on a split by the
+weighted by its share of grasps), ``ece_floor`` the ECE a perfectly calibrated model would still show at a
+sample size (the estimator's noise floor); ``fit_temperature`` fits the model's temperature on a split by the
 negative log-likelihood of the success labels (temperature scaling), the other weights fixed.
 """
 from __future__ import annotations
@@ -27,6 +28,18 @@ def ece(conf: np.ndarray, correct: np.ndarray, bins: int = 15) -> float:
         if m.any():
             total += m.mean() * abs(conf[m].mean() - correct[m].mean())
     return float(total)
+
+
+def ece_floor(conf: np.ndarray, bins: int = 15, draws: int = 2000, seed: int = 0) -> tuple[float, float]:
+    """(median, 95th percentile) of the ECE that a **perfectly calibrated** model would show at these confidences:
+    outcomes drawn as Bernoulli(conf), ``draws`` times. With 15 bins and ~100 grasps this floor is near 0.08, so
+    a measured ECE says little below it (ECE is biased upwards at small samples)."""
+    conf = np.asarray(conf, dtype=np.float64)
+    if len(conf) == 0:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    vals = np.array([ece(conf, rng.random(len(conf)) < conf, bins) for _ in range(draws)])
+    return float(np.median(vals)), float(np.quantile(vals, 0.95))
 
 
 def average_precision(scores: np.ndarray, positive: np.ndarray) -> float:
