@@ -206,7 +206,7 @@ def test_method_list_and_missing_checkpoints():
         parse_methods(["random+antipodal", "random+antipodal"])
     from policies.grasping.registry import MODELS_DIR, make_grasp_policy
 
-    for name, file in (("ebm-uncalibrated", "ebm_uncalibrated.pt"), ("ebm", "ebm.pt")):
+    for name, file in (("ebm-uncalibrated", "ebm_uncalibrated.pt"), ("ebm", "ebm.pt"), ("ebm-ycbcal", "ebm_ycbcal.pt")):
         if not (MODELS_DIR / file).is_file():
             with pytest.raises(FileNotFoundError, match=f"needs the checkpoint .*{file}"):
                 parse_method(f"random+{name}")
@@ -219,7 +219,15 @@ def test_grasp_policy_registry():
     from policies.grasping.registry import (GraspPolicyNotFoundError, available_grasp_policies, make_grasp_policy,
                                             register_grasp_policy, unregister_grasp_policy)
 
-    assert {"antipodal", "ebm", "ebm-uncalibrated"} <= set(available_grasp_policies())
+    assert {"antipodal", "ebm", "ebm-uncalibrated", "ebm-ycbcal"} <= set(available_grasp_policies())
+    # the YCB-calibrated file: the shipped weights and energy, another calibration temperature only
+    import torch
+
+    from policies.grasping.ebm.policy import DEFAULT_CHECKPOINT, load_model
+
+    ycb, base = make_grasp_policy("ebm-ycbcal").model, load_model(DEFAULT_CHECKPOINT)
+    assert all(torch.equal(a, b) for a, b in zip(ycb.state_dict().values(), base.state_dict().values()))
+    assert ycb.calibration_temperature > base.calibration_temperature > 1.0
     assert isinstance(make_grasp_policy("antipodal"), AntipodalGraspPolicy)
     assert isinstance(make_grasp_policy(f"{__name__}:ConstantGraspPolicy"), ConstantGraspPolicy)
     with pytest.raises(GraspPolicyNotFoundError, match=r"unknown grasp policy 'antipodall' \(did you mean 'antipodal'\?\); allowed names"):

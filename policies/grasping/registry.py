@@ -8,6 +8,7 @@ name                   what                                                   ne
 ``antipodal``          :class:`~policies.grasping.antipodal.AntipodalGraspPolicy`  nothing (geometric baseline)
 ``ebm``                :class:`~policies.grasping.ebm.policy.EBMGraspPolicy`  ``assets/models/ebm.pt`` (the calibrated model)
 ``ebm-uncalibrated``   ``EBMGraspPolicy`` on the uncalibrated checkpoint     ``assets/models/ebm_uncalibrated.pt``
+``ebm-ycbcal``         ``EBMGraspPolicy``, p_S calibrated on YCB grasps        ``assets/models/ebm_ycbcal.pt``
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -48,6 +49,9 @@ _BUILTIN: dict[str, _Entry] = {
                   MODELS_DIR / "ebm.pt"),
     "ebm-uncalibrated": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy",
                                {"checkpoint": MODELS_DIR / "ebm_uncalibrated.pt"}, MODELS_DIR / "ebm_uncalibrated.pt"),
+    # the same weights and energy as ebm.pt; T_cal fitted on executed grasps of YCB scenes (assets/models/MODEL_CARD.md)
+    "ebm-ycbcal": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy", {"checkpoint": MODELS_DIR / "ebm_ycbcal.pt"},
+                         MODELS_DIR / "ebm_ycbcal.pt"),
 }
 _REGISTRY: dict[str, _Entry] = dict(_BUILTIN)
 
