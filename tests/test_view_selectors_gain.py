@@ -67,7 +67,7 @@ def test_registry_names_and_construction():
 
 
 def test_unknown_name_says_did_you_mean_and_lists_the_names():
-    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'breyer'"):
+    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-means', 'breyer'"):
         make_selector("fisher_rf")
     with pytest.raises(ValueError, match="did you mean 'breyer'"):  # SelectorNotFoundError is a ValueError
         make_selector("Breier")
