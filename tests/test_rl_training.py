@@ -12,7 +12,7 @@ import pytest
 import activegrasp_env  # noqa: F401
 import policies.rl  # noqa: F401  (registers the view-selection ids)
 from policies.rl import ViewSelectionEnv, centroid_from_candidates
-from policies.rl.training import RLTrainConfig, train
+from policies.rl.training import RLTrainConfig, check_resume, sitting_seed, train
 
 
 def _unwrap(env):
@@ -62,6 +62,20 @@ def test_config_errors_name_the_allowed_values():
         RLTrainConfig(scene_pool=3)
 
 
+def test_resume_may_change_steps_and_workers_only():
+    saved = RLTrainConfig(steps=100, workers=2, seed=1)
+    check_resume(saved, RLTrainConfig(steps=400, workers=1, seed=1))  # no error
+    with pytest.raises(ValueError, match=r"'seed': \(1, 2\).*only --steps and --workers may change"):
+        check_resume(saved, RLTrainConfig(steps=100, workers=2, seed=2), "runs/x")
+
+
+def test_sitting_seeds_are_fresh_and_reproducible():
+    assert sitting_seed(5, 0) == 5  # the first sitting keeps the run's seed
+    later = [sitting_seed(5, n) for n in (64, 128, 4096)]
+    assert len(set(later + [5])) == 4 and later == [sitting_seed(5, n) for n in (64, 128, 4096)]
+    assert all(0 <= s < 2**31 - 1 for s in later) and sitting_seed(6, 64) != later[0]
+
+
 def test_missing_agent_is_a_clear_error(tmp_path):
     from policies.views import make_selector
 
@@ -102,6 +116,9 @@ def test_training_writes_checkpoints_logs_and_resumes(trained):
     assert plot(run).stat().st_size > 1000
     with pytest.raises(ValueError, match="started with other settings"):
         train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
+    sittings = [json.loads(line) for line in (run / "sittings.jsonl").read_text().splitlines()]
+    assert [(s["start_steps"], s["target_steps"], s["workers"]) for s in sittings] == [(0, 128, 1), (128, 224, 1)]
+    assert sittings[0]["seed"] == 3 and sittings[1]["seed"] == sitting_seed(3, 128) != 3
     assert RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())).env_kwargs()["scene_source"] == "pool"
 
 

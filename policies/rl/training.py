@@ -36,11 +36,15 @@ ENV_ALIASES = {
 }
 """--env values -> object set (the base env ids and the view-selection ids name the same thing)."""
 AGENT_FORMAT = "activegrasp-rl-agent/1"
+RESUMABLE = ("steps", "workers")
+"""Settings a resume may change: the target step count, and the number of workers (throughput; each sitting
+seeds its workers afresh anyway, :func:`sitting_seed`)."""
 
 
 @dataclass(frozen=True)
 class RLTrainConfig:
-    """Settings of an RL training run (saved as ``config.json``; a resume must not change them, except ``steps``)."""
+    """Settings of an RL training run (saved as ``config.json``; a resume must not change them, except the
+    :data:`RESUMABLE` ones, ``steps`` and ``workers``)."""
 
     env: str = "ActiveGrasp-Procedural-v0"
     """Env id: ``ActiveGrasp-Procedural-v0`` (offline) or ``ActiveGrasp-YCB-v0`` (or their ViewSelection ids)."""
@@ -147,25 +151,39 @@ def _make_env(kwargs: dict, seed: int):
     return thunk
 
 
-def make_workers(cfg: RLTrainConfig, monitor_file: str | None = None):
-    """The workers' VecEnv (SubprocVecEnv with spawn when ``cfg.workers > 1``), wrapped in a VecMonitor."""
+def sitting_seed(seed: int, start_steps: int) -> int:
+    """The seed of a sitting that starts at ``start_steps``: the run's ``seed`` for the first sitting, else one
+    derived from (seed, start_steps). A resumed sitting therefore draws new scenes and new exploration noise
+    instead of replaying the first sitting's streams from their start, and it is still reproducible."""
+    if start_steps == 0:
+        return int(seed)
+    import numpy as np
+
+    return int(np.random.SeedSequence([int(seed), int(start_steps)]).generate_state(1)[0] % (2**31 - 1))
+
+
+def make_workers(cfg: RLTrainConfig, monitor_file: str | None = None, seed: int | None = None):
+    """The workers' VecEnv (SubprocVecEnv with spawn when ``cfg.workers > 1``), wrapped in a VecMonitor; worker
+    ``i`` is seeded ``seed + i`` (default ``cfg.seed``)."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
-    fns = [_make_env(cfg.env_kwargs(), cfg.seed + i) for i in range(cfg.workers)]
+    seed = cfg.seed if seed is None else int(seed)
+    fns = [_make_env(cfg.env_kwargs(), seed + i) for i in range(cfg.workers)]
     venv = SubprocVecEnv(fns, start_method="spawn") if cfg.workers > 1 else DummyVecEnv(fns)
-    venv.seed(cfg.seed)
+    venv.seed(seed)
     return VecMonitor(venv, filename=monitor_file, info_keywords=("outcome",))
 
 
-def build_model(cfg: RLTrainConfig, venv):
-    """A fresh MaskablePPO with the run's settings and :class:`~policies.rl.features.ViewSelectionExtractor`."""
+def build_model(cfg: RLTrainConfig, venv, seed: int | None = None):
+    """A fresh MaskablePPO with the run's settings and :class:`~policies.rl.features.ViewSelectionExtractor`
+    (seeded ``seed``, default ``cfg.seed``)."""
     from sb3_contrib import MaskablePPO
 
     from .features import ViewSelectionExtractor
 
     return MaskablePPO(
         "MultiInputPolicy", venv, n_steps=cfg.n_steps, batch_size=cfg.batch_size, n_epochs=cfg.n_epochs,
-        learning_rate=cfg.learning_rate, gamma=cfg.gamma, ent_coef=cfg.ent_coef, seed=cfg.seed, verbose=0,
+        learning_rate=cfg.learning_rate, gamma=cfg.gamma, ent_coef=cfg.ent_coef, seed=cfg.seed if seed is None else int(seed), verbose=0,
         device="cpu", tensorboard_log=None,
         policy_kwargs=dict(features_extractor_class=ViewSelectionExtractor,
                            features_extractor_kwargs=dict(cnn_dim=cfg.cnn_dim, mlp_dim=cfg.mlp_dim),
@@ -237,6 +255,16 @@ def _callback(run: Path, cfg: RLTrainConfig, start_steps: int, wall0: float, t0:
     return RunCallback()
 
 
+def check_resume(saved: RLTrainConfig, given: RLTrainConfig, run: str | os.PathLike = "the run") -> None:
+    """ValueError naming every setting that differs between a run's saved config and a resume's, other than
+    the :data:`RESUMABLE` ones."""
+    diff = {k: (getattr(saved, k), getattr(given, k)) for k in saved.to_dict()
+            if k not in RESUMABLE and getattr(saved, k) != getattr(given, k)}
+    if diff:
+        raise ValueError(f"{run} was started with other settings {diff} (saved, given); use a new --out, or the "
+                         f"same settings (only {' and '.join('--' + k for k in RESUMABLE)} may change on a resume)")
+
+
 def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> dict:
     """Train (or resume) a run to ``cfg.steps`` steps; returns a summary (steps, wall time, steps/s)."""
     import torch
@@ -245,25 +273,26 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
     run = Path(run)
     run.mkdir(parents=True, exist_ok=True)
     cfg_file = run / "config.json"
-    start_steps, wall0 = 0, 0.0
     resume = (run / "agent.zip").exists() and (run / "agent.json").exists()
     if cfg_file.exists():
-        old = RLTrainConfig.from_dict(json.loads(cfg_file.read_text()))
-        diff = {k: (getattr(old, k), getattr(cfg, k)) for k in old.to_dict() if k != "steps" and getattr(old, k) != getattr(cfg, k)}
-        if diff:
-            raise ValueError(f"{run} was started with other settings {diff} (saved, given); use a new --out, or the "
-                             "same settings (only --steps may change on a resume)")
+        check_resume(RLTrainConfig.from_dict(json.loads(cfg_file.read_text())), cfg, run)
+    meta = json.loads((run / "agent.json").read_text()) if resume else {}
+    start_steps = int(meta.get("num_timesteps", 0))
+    wall0 = float(meta.get("train_wall_s", 0.0))
+    seed = sitting_seed(cfg.seed, start_steps)
     _write_json(cfg_file, cfg.to_dict())
+    with open(run / "sittings.jsonl", "a") as f:  # one line per sitting: where it started, how, with what seed
+        f.write(json.dumps({"start_steps": start_steps, "target_steps": cfg.steps, "workers": cfg.workers,
+                            "seed": seed, "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n")
     torch.set_num_threads(cfg.torch_threads)
-    venv = make_workers(cfg, str(run / "monitor.csv") if not resume else str(run / f"monitor_resume{int(time.time())}.csv"))
+    venv = make_workers(cfg, str(run / "monitor.csv") if not resume else str(run / f"monitor_resume{int(time.time())}.csv"),
+                        seed=seed)
     logger = None
     try:
-        model = build_model(cfg, venv)
+        model = build_model(cfg, venv, seed=seed)
         if resume:
-            meta = json.loads((run / "agent.json").read_text())
             model.set_parameters(str(run / "agent.zip"), exact_match=True, device="cpu")
-            model.num_timesteps = start_steps = int(meta["num_timesteps"])
-            wall0 = float(meta.get("train_wall_s", 0.0))
+            model.num_timesteps = start_steps
         logger = configure(str(run), ["csv", "tensorboard"]) if _has_tensorboard() else configure(str(run), ["csv"])
         model.set_logger(logger)
         t0 = time.perf_counter()
