@@ -114,6 +114,12 @@ def test_training_writes_checkpoints_logs_and_resumes(trained):
     ep = episodes(run)
     assert len(ep) >= 224 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
     assert plot(run).stat().st_size > 1000
+    from policies.rl.curve import format_sittings, sittings
+
+    sit = sittings(run)
+    assert [(r["workers"], r["start_steps"]) for r in sit] == [(1, 0), (1, 128)]
+    assert sum(r["steps"] for r in sit) == int(ep[-1, 0]) and all(r["steps_per_s"] > 0 for r in sit)
+    assert "| 2 (" in format_sittings(sit)
     with pytest.raises(ValueError, match="started with other settings"):
         train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
     sittings = [json.loads(line) for line in (run / "sittings.jsonl").read_text().splitlines()]
