@@ -108,6 +108,8 @@ def test_training_writes_checkpoints_logs_and_resumes(trained):
     meta = json.loads((run / "agent.json").read_text())
     assert meta["num_timesteps"] == 224 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
     assert (run / "checkpoints" / "agent_128.zip").is_file() and (run / "progress.csv").is_file()
+    assert (run / "progress_resume128.csv").is_file()  # the resume did not truncate the first sitting's progress.csv
+    assert "time/total_timesteps" in (run / "progress.csv").read_text().splitlines()[0]
     assert len(list(run.glob("monitor*.csv"))) == 2  # one per sitting; the curve reads both
     from policies.rl.curve import episodes, plot
 

@@ -9,8 +9,9 @@
 The run directory holds ``config.json`` (the :class:`RLTrainConfig`), ``agent.zip`` (the latest SB3 save,
 written at the end of each rollout, and what a resume continues from), ``agent.json`` (what the agent was
 trained on and for how long: what :class:`policies.views.rl.RLViewSelector` needs to rebuild it),
-``checkpoints/agent_<steps>.zip``, ``monitor.csv`` (one row per episode), ``progress.csv`` and ``tb/``
-(TensorBoard), and ``learning_curve.png`` (``python -m policies.rl.curve RUN``).
+``checkpoints/agent_<steps>.zip``, ``monitor.csv`` (one row per episode), ``progress.csv`` (PPO statistics per
+rollout; ``monitor_resume*.csv`` and ``progress_resume<steps>.csv`` for each resumed sitting), ``sittings.jsonl``,
+TensorBoard event files, and ``learning_curve.png`` (``python -m policies.rl.curve RUN``).
 
 The agent chooses among the candidate views for the whole view budget (``early_grasp=False``: the protocol
 of the benchmark and of every hand-made selector); the grasp that ends an episode comes from
@@ -268,7 +269,7 @@ def check_resume(saved: RLTrainConfig, given: RLTrainConfig, run: str | os.PathL
 def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> dict:
     """Train (or resume) a run to ``cfg.steps`` steps; returns a summary (steps, wall time, steps/s)."""
     import torch
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import CSVOutputFormat, Logger, TensorBoardOutputFormat
 
     run = Path(run)
     run.mkdir(parents=True, exist_ok=True)
@@ -293,7 +294,10 @@ def train(cfg: RLTrainConfig, run: str | os.PathLike, progress: bool = True) -> 
         if resume:
             model.set_parameters(str(run / "agent.zip"), exact_match=True, device="cpu")
             model.num_timesteps = start_steps
-        logger = configure(str(run), ["csv", "tensorboard"]) if _has_tensorboard() else configure(str(run), ["csv"])
+        # One progress CSV per sitting (SB3's own "csv" format would truncate progress.csv on each resume).
+        csv_file = run / ("progress.csv" if not resume else f"progress_resume{start_steps}.csv")
+        formats = [CSVOutputFormat(str(csv_file))] + ([TensorBoardOutputFormat(str(run))] if _has_tensorboard() else [])
+        logger = Logger(str(run), formats)
         model.set_logger(logger)
         t0 = time.perf_counter()
         remaining = cfg.steps - start_steps
