@@ -32,6 +32,8 @@ import numpy as np
 
 OUTCOMES = ("success", "drop", "fail", "invalid")
 ECE_BINS = 15
+RELIABILITY_COLUMNS = 4
+"""Reliability diagrams per row of the figure (more methods wrap onto further rows)."""
 STAGES = (("reset", "reset"), ("select", "view selection"), ("view_step", "view motion"),
           ("grasp_decision", "grasp decision"), ("grasp_execution", "grasp execution"))
 """(timings key, label) of the stages of a trial, in order."""
@@ -318,9 +320,13 @@ def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequenc
 
     prob = [s for s in rows if s.ece_n > 0]
     if prob:
-        fig, axes = plt.subplots(1, len(prob), figsize=(3.3 * len(prob), 3.4), squeeze=False)
+        ncol = min(len(prob), RELIABILITY_COLUMNS)
+        nrow = -(-len(prob) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, 3.4 * nrow), squeeze=False)
+        for ax in axes.flat[len(prob):]:  # a grid's unused panels
+            ax.set_axis_off()
         edges = np.linspace(0, 1, ECE_BINS + 1)
-        for ax, s in zip(axes[0], prob):
+        for ax, s in zip(axes.flat, prob):
             conf = np.array([float(r["p_success"]) for r in records if r["method"] == s.method
                              and r["outcome"] != "error" and r.get("p_success") is not None])
             ok = np.array([r["outcome"] == "success" for r in records if r["method"] == s.method

@@ -503,6 +503,17 @@ def test_report_numbers_by_hand(tmp_path):
     assert {"hand_sr.png", "hand_reliability.png", "hand_times.png"} <= {f.name for f in out.iterdir()}
 
 
+def test_reliability_panels_wrap_onto_rows(tmp_path):
+    """Six methods with p_S: 2 rows of at most 4 reliability diagrams, not one strip of 6."""
+    import matplotlib.image
+
+    records = [_rec(m, t, "success" if t % 2 else "fail", 0.3 + 0.1 * t) for m in "ABCDEF" for t in range(4)]
+    rp.plot_all(records, tmp_path, "wrap")
+    h, w = matplotlib.image.imread(tmp_path / "wrap_reliability.png").shape[:2]
+    assert rp.RELIABILITY_COLUMNS == 4
+    assert h / w == pytest.approx((2 * 3.4) / (4 * 3.3), rel=0.02)
+
+
 def _folder(root: Path, name: str, records: list[dict]) -> Path:
     d = root / name
     d.mkdir()
