@@ -51,12 +51,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", type=int, default=50, help="test scenes used (first N)")
     ap.add_argument("--bullet-scenes", type=int, default=30, help="scenes executed in the simulator for ECE(Bullet)")
     ap.add_argument("--top", type=int, default=16)
+    ap.add_argument("--threads", type=int, default=None, help="torch CPU threads of the sampler (default: torch's)")
     ap.add_argument("--val", default=None, help="also score the val split (held-out objects) of this training dataset")
     ap.add_argument("--out", default=None, help="write the table as JSON here too")
-    ap.add_argument("--from-json", default=None, help="only print the table of an earlier --out file")
+    ap.add_argument("--from-json", nargs="+", default=None,
+                    help="only print the table of earlier --out files (their rows in the order given)")
     args = ap.parse_args(argv)
     if args.from_json:
-        print(table(json.loads(Path(args.from_json).read_text())))
+        print(table([row for f in args.from_json for row in json.loads(Path(f).read_text())]))
         return 0
     ds = GraspDataset(args.data, "test")
     n = min(args.scenes, len(ds))
@@ -64,7 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     for spec in args.models:
         name, _, path = spec.rpartition("=")
         name = name or Path(path).parent.name or Path(path).stem
-        policy = EBMGraspPolicy(load_model(path), SamplerConfig())
+        policy = EBMGraspPolicy(load_model(path), SamplerConfig(), threads=args.threads)
         t0 = time.perf_counter()
         scores, labels, acc_t, acc_r, rec_t, rec_r = [], [], [], [], [], []
         for i in range(n):

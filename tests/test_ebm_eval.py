@@ -1,0 +1,28 @@
+"""benchmarks.ebm_eval's table (the paper's Tab. 3 layout) and the merging of per-model result files."""
+import json
+
+from benchmarks import ebm_eval
+
+
+def _row(name, **kw):
+    r = {"model": name, "AP": 0.5, "ECE": 0.1, "acc_t_cm": 1.0, "acc_r_deg": 20.0, "rec_t_cm": 2.0, "rec_r_deg": 30.0,
+         "ece_bullet": float("nan"), "sr_bullet": float("nan"), "trials": 0}
+    r.update(kw)
+    return r
+
+
+def test_table_marks_missing_bullet_and_val_columns():
+    out = ebm_eval.table([_row("a", val_AP=0.4, val_ECE=0.2), _row("b", ece_bullet=0.12, sr_bullet=0.7, trials=30)])
+    lines = out.splitlines()
+    assert lines[0].endswith("| val AP | val ECE |")
+    assert lines[2] == "| a | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | - | - | 0.400 | 0.200 |"
+    assert lines[3] == "| b | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | 0.120 | 0.70 (30) | - | - |"
+
+
+def test_from_json_merges_files_in_order(tmp_path, capsys):
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    a.write_text(json.dumps([_row("first"), _row("second")]))
+    b.write_text(json.dumps([_row("third", ece_bullet=0.2, sr_bullet=0.5, trials=10)]))
+    assert ebm_eval.main(["--from-json", str(b), str(a)]) == 0
+    names = [line.split("|")[1].strip() for line in capsys.readouterr().out.splitlines()[2:] if line.startswith("|")]
+    assert names == ["third", "first", "second"]
