@@ -106,14 +106,32 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+BULLET_OUTCOMES = ("success", "drop", "fail", "invalid")
+"""The env's outcome classes counted over the ECE(Bullet) trials."""
+
+
+def _bullet_cells(r: dict) -> str:
+    """'ECE(Bullet) (executed grasps) | SR (trials) | S / D / F / I' of a row; '-' where not measured."""
+    if not r.get("trials"):
+        return "- | - | -"
+    e = r["ece_bullet"]
+    ece_cell = f"{e:.3f}" if np.isfinite(e) else "-"
+    if "executed" in r:
+        ece_cell += f" ({r['executed']})"
+    counts = r.get("outcomes")
+    sdfi = " / ".join(str(counts.get(k, 0)) for k in BULLET_OUTCOMES) if counts else "-"
+    return f"{ece_cell} | {r['sr_bullet']:.2f} ({r['trials']}) | {sdfi}"
+
+
 def table(rows: list[dict]) -> str:
     """The Markdown table (the paper's Tab. 3 layout, plus the val split's AP / ECE when measured)."""
     val = any("val_AP" in r for r in rows)
-    head = "| model | AP | ECE | acc. t (cm) | acc. r (deg) | rec. t (cm) | rec. r (deg) | ECE(Bullet) | SR (Bullet) |"
+    head = ("| model | AP | ECE | acc. t (cm) | acc. r (deg) | rec. t (cm) | rec. r (deg) | ECE(Bullet) (executed) "
+            "| SR (Bullet) | S / D / F / I |")
     head += " val AP | val ECE |" if val else ""
     out = [head, "|" + "---|" * (head.count("|") - 1)]
     for r in rows:
-        bullet = (f"{r['ece_bullet']:.3f} | {r['sr_bullet']:.2f} ({r['trials']})" if r.get("trials") else "- | -")
+        bullet = _bullet_cells(r)
         line = (f"| {r['model']} | {r['AP']:.3f} | {r['ECE']:.3f} | {r['acc_t_cm']:.2f} | {r['acc_r_deg']:.1f} | "
                 f"{r['rec_t_cm']:.2f} | {r['rec_r_deg']:.1f} | {bullet} |")
         if val:
@@ -131,7 +149,7 @@ def _bullet(policy, ds, n: int, top: int) -> dict:
     from activegrasp_env.world import World
 
     world = World(WorldConfig(object_set="ycb", gripper="arm"))
-    conf, executed_ok, success = [], [], []
+    conf, executed_ok, success, outcomes = [], [], [], []
     try:
         for i in range(min(n, len(ds))):
             it = ds[i]
@@ -139,13 +157,15 @@ def _bullet(policy, ds, n: int, top: int) -> dict:
             world.load_scene(Scene.from_dict(json.loads(it["scene_json"])))
             r = world.execute_grasps(rows)
             success.append(r.outcome.name == "SUCCESS")
+            outcomes.append(r.outcome.name.lower())
             if r.executed_index is not None:  # every row rejected by the planner: Invalid, no confidence to judge
                 conf.append(p[r.executed_index])
                 executed_ok.append(success[-1])
     finally:
         world.close()
     return {"ece_bullet": ece(np.array(conf), np.array(executed_ok)) if conf else float("nan"),
-            "sr_bullet": float(np.mean(success)) if success else float("nan"), "trials": len(success)}
+            "sr_bullet": float(np.mean(success)) if success else float("nan"), "trials": len(success),
+            "executed": len(conf), "outcomes": {k: outcomes.count(k) for k in BULLET_OUTCOMES}}
 
 
 if __name__ == "__main__":

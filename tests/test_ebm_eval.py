@@ -14,9 +14,18 @@ def _row(name, **kw):
 def test_table_marks_missing_bullet_and_val_columns():
     out = ebm_eval.table([_row("a", val_AP=0.4, val_ECE=0.2), _row("b", ece_bullet=0.12, sr_bullet=0.7, trials=30)])
     lines = out.splitlines()
-    assert lines[0].endswith("| val AP | val ECE |")
-    assert lines[2] == "| a | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | - | - | 0.400 | 0.200 |"
-    assert lines[3] == "| b | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | 0.120 | 0.70 (30) | - | - |"
+    assert lines[0].endswith("| S / D / F / I | val AP | val ECE |")
+    assert lines[2] == "| a | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | - | - | - | 0.400 | 0.200 |"
+    assert lines[3] == "| b | 0.500 | 0.100 | 1.00 | 20.0 | 2.00 | 30.0 | 0.120 | 0.70 (30) | - | - | - |"
+
+
+def test_bullet_cells_with_outcomes_and_no_executed_grasp():
+    row = _row("c", ece_bullet=0.25, sr_bullet=0.5, trials=4, executed=3,
+               outcomes={"success": 2, "drop": 1, "fail": 0, "invalid": 1})
+    assert ebm_eval._bullet_cells(row) == "0.250 (3) | 0.50 (4) | 2 / 1 / 0 / 1"
+    none = _row("d", ece_bullet=float("nan"), sr_bullet=0.0, trials=4, executed=0,
+                outcomes={"success": 0, "drop": 0, "fail": 0, "invalid": 4})
+    assert ebm_eval._bullet_cells(none) == "- (0) | 0.00 (4) | 0 / 0 / 0 / 4"
 
 
 def test_from_json_merges_files_in_order(tmp_path, capsys):

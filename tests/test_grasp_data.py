@@ -196,10 +196,23 @@ def test_resume_after_kill(tmp_path, reference):
     assert not list(out.glob("*.tmp*")), "the killed run's partial files were not cleared"
     for name in m["shards"]:
         assert (out / name).read_bytes() == (ref / name).read_bytes(), name  # nothing lost, nothing different
+    from activegrasp_env.revision import code_revision
+
+    assert m["code_revisions"] == [code_revision()]  # both sittings ran this code: listed once
     from activegrasp_env.grasp_data.generate import generate
 
     with pytest.raises(ValueError, match="other settings"):
         generate(out, 2, seed=4, workers=1, cfg=SMALL, scenes_per_shard=1, progress=False)
+
+
+def test_code_revision_of_this_checkout_and_outside_git(tmp_path):
+    from activegrasp_env.revision import code_revision
+
+    rev = code_revision()
+    if (ROOT / ".git").exists():
+        head = rev.removesuffix("+modified")
+        assert len(head) == 40 and all(c in "0123456789abcdef" for c in head)
+    assert code_revision(tmp_path) is None  # not a git checkout
 
 
 def test_cli_help_and_bad_dataset(tmp_path):

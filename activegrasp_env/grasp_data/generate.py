@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..revision import code_revision
 from .candidates import CandidateConfig
 from .labelling import OUTCOMES, REASONS, LabelConfig
 from .scene_record import SOURCES, DataConfig, make_scene_record
@@ -95,11 +96,16 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
     out.mkdir(parents=True, exist_ok=True)
     want = settings(cfg, seed, scenes_per_shard)
     mpath = out / MANIFEST
+    revisions = []
     if mpath.exists():
         old = json.loads(mpath.read_text())
         if old.get("settings") != want:
             raise ValueError(f"{out} holds a dataset made with other settings (see {mpath}); use another --out "
                              "or the same settings to resume")
+        revisions = list(old.get("code_revisions", []))
+    rev = code_revision() or "unknown (not a git checkout)"
+    if rev not in revisions:  # each sitting's code: a resume by a later commit is on record
+        revisions.append(rev)
     names = get_object_set(cfg.object_set).names()
     split = {"val_objects": val_objects(names, cfg.val_fraction) if cfg.object_set != "ycb" else [],
              "test": cfg.object_set == "ycb"}
@@ -114,7 +120,8 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
             done[j] = _counts(read_shard(path))
         else:
             todo.append((j, first, n))
-    manifest = {"settings": want, "package_version": __version__, "object_set": cfg.object_set, "objects": names,
+    manifest = {"settings": want, "package_version": __version__, "code_revisions": revisions,
+                "object_set": cfg.object_set, "objects": names,
                 "split": split, "scenes": scenes, "reasons": list(REASONS), "sources": list(SOURCES),
                 "outcomes": list(OUTCOMES), "shards": {}}
     _write_manifest(mpath, manifest, done)
@@ -177,7 +184,8 @@ def info(root: str | os.PathLike) -> str:
     lines = [f"{root}: {t['scenes']} of {m['scenes']} scenes, {t['grasps']} grasps, success ratio "
              f"{t['successes'] / max(t['grasps'], 1):.3f} ({m['object_set']}, version {m['package_version']})",
              "reasons: " + ", ".join(f"{r} {int(c)}" for r, c in zip(REASONS, reasons)),
-             f"shards: {len(sizes)}, median {np.median(sizes) / 1e6:.2f} MB, total {sum(sizes) / 1e6:.1f} MB" if sizes else "shards: 0"]
+             f"shards: {len(sizes)}, median {np.median(sizes) / 1e6:.2f} MB, total {sum(sizes) / 1e6:.1f} MB" if sizes else "shards: 0",
+             "made by: " + (", ".join(m["code_revisions"]) if m.get("code_revisions") else "unrecorded (made before datasets recorded their code revision)")]
     return "\n".join(lines)
 
 
