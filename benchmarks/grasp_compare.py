@@ -58,22 +58,29 @@ def parse_schedule(text: str):
 
 def make_policy(spec: str):
     """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint); an EBM spec
-    may end in ``@LEVELSxSTEPS+REFINE`` for another Langevin schedule (``ebm@12x2+4``, ``mine=run/ckpt.pt@8x2+3``)."""
+    may end in ``@LEVELSxSTEPS+REFINE`` for another Langevin schedule (``ebm@12x2+4``, ``mine=run/ckpt.pt@8x2+3``)
+    and in ``^T`` for another energy (sampling) temperature (``ebm^0.3``, ``ebm@12x2+4^0.4``)."""
     from policies.grasping.antipodal import AntipodalGraspPolicy
     from policies.grasping.ebm.policy import EBMGraspPolicy
 
+    full = spec
+    spec, _, temp = spec.partition("^")
+    try:
+        energy_t = float(temp) if temp else None
+    except ValueError:
+        raise ValueError(f"policy {full!r}: the part after '^' is an energy temperature (a number > 0), got {temp!r}") from None
     spec, _, schedule = spec.partition("@")
     sampler = parse_schedule(schedule) if schedule else None
     name, _, path = spec.partition("=")
-    label = f"{name}@{schedule}" if schedule else name
+    label = name + (f"@{schedule}" if schedule else "") + (f"^{temp}" if temp else "")
     if path:
-        return label, EBMGraspPolicy(path, sampler=sampler)
-    if name == "antipodal" and not schedule:
+        return label, EBMGraspPolicy(path, sampler=sampler, energy_temperature=energy_t)
+    if name == "antipodal" and not schedule and not temp:
         return name, AntipodalGraspPolicy()
     if name == "ebm":
-        return label, EBMGraspPolicy(sampler=sampler)
-    raise ValueError(f"unknown policy {spec!r}: use 'antipodal', 'ebm', NAME=CHECKPOINT.pt, the EBM ones optionally "
-                     "with @LEVELSxSTEPS+REFINE")
+        return label, EBMGraspPolicy(sampler=sampler, energy_temperature=energy_t)
+    raise ValueError(f"unknown policy {full!r}: use 'antipodal', 'ebm', NAME=CHECKPOINT.pt, the EBM ones optionally "
+                     "with @LEVELSxSTEPS+REFINE and ^ENERGY_TEMPERATURE")
 
 
 def trials(setting: str, n: int, seed: int, names: list[str]):
@@ -87,8 +94,35 @@ def trials(setting: str, n: int, seed: int, names: list[str]):
             yield f"seed{seed + i}", seed + i, (lambda env: {})
 
 
+ENVS = {"ycb": ("ActiveGrasp-YCB-v0", {}), "training": ("ActiveGrasp-Procedural-v0", {"object_set": "training"})}
+"""``--env`` choices: the YCB test objects (the default, what the README reports), or the training object set
+(procedural + primitives), whose held-out objects (``--objects val:DATASET``) are a validation set that touches
+no YCB object, for choosing settings before they are measured on YCB."""
+
+
+def isolated_objects(env, spec: str) -> list[str]:
+    """The object names isolated trials cycle through: ``all`` (every object of the env's set, sorted) or
+    ``val:DATASET`` (the held-out objects of a grasp dataset's split that the env has, in the manifest's order)."""
+    names = sorted(env.unwrapped.world.objects.names())
+    if spec == "all":
+        return names
+    kind, _, path = spec.partition(":")
+    if kind != "val" or not path:
+        raise ValueError(f"--objects {spec!r}: expected 'all' or 'val:DATASET_DIR' (a grasp dataset's held-out objects)")
+    manifest = Path(path) / "manifest.json"
+    if not manifest.is_file():
+        raise FileNotFoundError(f"--objects {spec!r}: {manifest} does not exist (make one with activegrasp data generate)")
+    val = json.loads(manifest.read_text()).get("split", {}).get("val_objects") or []
+    have = set(names)
+    picked = [v for v in val if v in have]
+    if not picked:
+        raise ValueError(f"--objects {spec!r}: none of the {len(val)} held-out objects of {manifest} is in this env's "
+                         f"object set (e.g. {names[:3]}); pick the env that made the dataset (--env training)")
+    return picked
+
+
 def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int, out: Path | None,
-        rescore: list[tuple[str, object]] = ()) -> list[dict]:
+        rescore: list[tuple[str, object]] = (), env_name: str = "ycb", objects: str = "all") -> list[dict]:
     import gymnasium as gym
 
     import activegrasp_env  # noqa: F401
@@ -101,8 +135,9 @@ def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int,
         for setting, n in settings.items():
             if n <= 0:
                 continue
-            env = gym.make("ActiveGrasp-YCB-v0", num_objects=1 if setting == "isolated" else 10, view_budget=0)
-            names = sorted(env.unwrapped.world.objects.names())
+            env_id, env_kwargs = ENVS[env_name]
+            env = gym.make(env_id, num_objects=1 if setting == "isolated" else 10, view_budget=0, **env_kwargs)
+            names = isolated_objects(env, objects) if setting == "isolated" else []
             bar = tqdm(total=n * len(policies), desc=setting, unit="trial")
             tally: dict[str, list[int]] = {}
             try:
@@ -121,7 +156,7 @@ def run(settings: dict[str, int], policies: list[tuple[str, object]], seed: int,
                         t2 = time.perf_counter()
                         _, _, _, _, end = env.step((1, rows))
                         k = end["executed_index"]
-                        rec = {"setting": setting, "trial": trial, "seed": s, "target": info["target_name"], "policy": pname,
+                        rec = {"env": env_name, "setting": setting, "trial": trial, "seed": s, "target": info["target_name"], "policy": pname,
                                "outcome": end["outcome"], "reason": end["outcome_reason"], "executed_index": k,
                                "p_success": None if k < 0 or not np.isfinite(p[k]) else float(p[k]),
                                "decision_s": round(t2 - t1, 3), "trial_s": round(time.perf_counter() - t0, 3)}
@@ -207,6 +242,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--clutter", type=int, default=30, help="10-object clutter trials")
     ap.add_argument("--rescore", nargs="*", default=[], help="NAME=CHECKPOINT: also score each executed EBM grasp with these models")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--env", choices=sorted(ENVS), default="ycb", help="ycb (the test objects) or training (procedural + primitives)")
+    ap.add_argument("--objects", default="all", help="isolated trials cycle through 'all' objects of the env, or "
+                                                     "'val:DATASET' (a dataset's held-out objects: a validation set)")
     ap.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     ap.add_argument("--out", default=None, help="JSONL file of every trial")
     ap.add_argument("--from-jsonl", default=None, help="only print the tables of an earlier --out file")
@@ -222,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     if out:
         out.parent.mkdir(parents=True, exist_ok=True)
     recs = run({"isolated": a.isolated, "clutter": a.clutter}, [make_policy(s) for s in a.policies], a.seed, out,
-               [make_policy(s) for s in a.rescore])
+               [make_policy(s) for s in a.rescore], a.env, a.objects)
     print(report(recs))
     print(f"wall time {time.perf_counter() - t0:.0f} s")
     return 0

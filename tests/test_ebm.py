@@ -359,6 +359,30 @@ def test_calibration_temperature_changes_reported_probabilities_not_the_energy(t
         load_model(tmp_path / "bad.pt")
 
 
+def test_energy_temperature_sharpens_sampling_but_not_the_reported_probability():
+    from activegrasp_env.point_sets import model_input_points
+    from policies.grasping.ebm.policy import EBMGraspPolicy
+
+    torch.manual_seed(0)
+    model = GraspEnergyModel(SMALL_NET).eval()
+    model.calibration_temperature = 1.5
+    rng = np.random.default_rng(0)
+    pts = model_input_points(rng.normal(size=(200, 3)) * 0.02 + [0.5, 0, 0.05], rng.normal(size=(300, 3)) * 0.1 + [0.5, 0, 0])
+    sampler = SamplerConfig(num_grasps=32, levels=3, steps_per_level=1, refine_steps=1)
+    base, sharp = EBMGraspPolicy(model, sampler), EBMGraspPolicy(model, sampler, energy_temperature=0.2)
+    assert float(model.temperature) == pytest.approx(1.0) and float(sharp.model.temperature) == pytest.approx(0.2)  # a copy
+    rows = np.c_[pts[:6, :3], np.tile([0, 0, 0, 1.0], (6, 1)), np.full(6, 0.08)]
+    np.testing.assert_array_equal(sharp.score(pts, rows), base.score(pts, rows))  # the calibrated p_S is unchanged
+    scene = model.encode(torch.as_tensor(pts, dtype=torch.float32)[None])
+    T, w = se3.rows_to_poses(torch.as_tensor(rows, dtype=torch.float32)[None])
+    e1, e2 = model.energies(scene, T, w, 0.01)[0], sharp.model.energies(scene, T, w, 0.01)[0]
+    assert (e2.max() - e2.min()) > (e1.max() - e1.min())  # the sampled energy is sharper
+    assert not np.array_equal(sharp.from_points(pts, 8, seed=0)[0], base.from_points(pts, 8, seed=0)[0])
+    for bad in (0, -1.0, float("nan"), True):
+        with pytest.raises(ValueError, match="energy_temperature must be a finite number > 0"):
+            EBMGraspPolicy(model, sampler, energy_temperature=bad)
+
+
 def test_ece_floor_of_a_calibrated_model_shrinks_with_the_sample():
     from policies.grasping.ebm.calibration import ece_floor
 

@@ -18,10 +18,16 @@ def test_policy_specs():
     name, pol = gc.make_policy("ebm@8x2+3")
     assert name == "ebm@8x2+3" and pol.sampler.levels == 8 and pol.sampler.refine_steps == 3
     assert gc.make_policy("antipodal")[0] == "antipodal"
-    with pytest.raises(ValueError, match="unknown policy 'antipodal'"):
+    with pytest.raises(ValueError, match=r"unknown policy 'antipodal@8x2\+3'"):
         gc.make_policy("antipodal@8x2+3")  # a schedule is for EBM policies only
     with pytest.raises(ValueError, match="unknown policy"):
         gc.make_policy("ebn")
+    name, pol = gc.make_policy("ebm@8x2+3^0.4")
+    assert name == "ebm@8x2+3^0.4" and pol.sampler.levels == 8 and float(pol.model.temperature) == pytest.approx(0.4)
+    with pytest.raises(ValueError, match="energy temperature"):
+        gc.make_policy("ebm^warm")
+    with pytest.raises(ValueError, match="energy_temperature must be a finite number > 0"):
+        gc.make_policy("ebm^0")
 
 
 def test_tables_from_jsonl(tmp_path, capsys):
@@ -34,3 +40,22 @@ def test_tables_from_jsonl(tmp_path, capsys):
     out = capsys.readouterr().out
     # 3 of 4 succeed at p_S 0.75 everywhere: SR 0.75 and a perfectly calibrated single bin (ECE 0)
     assert "| ebm | 3 | 1 | 0 | 0 | 0.75" in out and "0.000 (4)" in out
+
+
+class _FakeEnv:  # just what isolated_objects reads: env.unwrapped.world.objects.names()
+    def __init__(self, names):
+        objects = type("O", (), {"names": lambda self: list(names)})()
+        self.unwrapped = type("U", (), {"world": type("W", (), {"objects": objects})()})()
+
+
+def test_isolated_objects_all_or_a_datasets_held_out_objects(tmp_path):
+    env = _FakeEnv(["procedural/002", "primitives/box_01", "procedural/001"])
+    assert gc.isolated_objects(env, "all") == ["primitives/box_01", "procedural/001", "procedural/002"]
+    (tmp_path / "manifest.json").write_text(json.dumps({"split": {"val_objects": ["procedural/002", "ycb/apple", "primitives/box_01"]}}))
+    assert gc.isolated_objects(env, f"val:{tmp_path}") == ["procedural/002", "primitives/box_01"]  # manifest order, env's only
+    with pytest.raises(ValueError, match="expected 'all' or 'val:DATASET_DIR'"):
+        gc.isolated_objects(env, "held-out")
+    with pytest.raises(FileNotFoundError, match="manifest.json does not exist"):
+        gc.isolated_objects(env, f"val:{tmp_path / 'nowhere'}")
+    with pytest.raises(ValueError, match="none of the 3 held-out objects"):
+        gc.isolated_objects(_FakeEnv(["ycb/banana"]), f"val:{tmp_path}")

@@ -2,6 +2,8 @@
 dynamics on E_S, ranked by p_S, the env's grasp action out with p_S alongside."""
 from __future__ import annotations
 
+import copy
+import math
 import os
 import time
 from dataclasses import fields
@@ -56,8 +58,21 @@ class EBMGraspPolicy(GraspPolicy):
     name = "ebm"
 
     def __init__(self, checkpoint: str | os.PathLike | GraspEnergyModel = DEFAULT_CHECKPOINT,
-                 sampler: SamplerConfig | None = None, threads: int | None = None):
-        self.model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
+                 sampler: SamplerConfig | None = None, threads: int | None = None,
+                 energy_temperature: float | None = None):
+        """``energy_temperature``: sample from E_S at this temperature instead of the checkpoint's (a lower one
+        concentrates the Langevin chains on the energy's modes; the reported, calibrated p_S does not change,
+        see ``ebm-sharp`` in docs/ebm.md). A given model is copied before its temperature is changed."""
+        model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
+        if energy_temperature is not None:
+            t = energy_temperature
+            if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:
+                raise ValueError(f"energy_temperature must be a finite number > 0 (or None for the checkpoint's), got {t!r}")
+            model = copy.deepcopy(model)
+            with torch.no_grad():
+                model.log_temperature.fill_(math.log(float(t)))
+        self.model = model
+        self.energy_temperature = energy_temperature
         self.sampler = sampler or SamplerConfig()
         self.threads = threads
         self.last_timings: dict = {}
