@@ -2,6 +2,10 @@
 
 Run: ``python -m benchmarks.view_speed [--decisions 3] [--env ActiveGrasp-YCB-v0] [--seed 0] [--selectors a,b]``
 
+A selector spec ``activegrasp=CHECKPOINT`` (or ``activegrasp-means=CHECKPOINT``) times the selector with another
+grasp model, e.g. a candidate next model beside the shipped one in the same run
+(``--selectors fisherrf,activegrasp,activegrasp=runs/v2s/valfit.pt``); the goals are checked on the plain names.
+
 Every selector available by name is timed (``activegrasp`` too once its module exists; ``--selectors`` takes
 names or import paths ``pkg.mod:Class``), each at its default settings, on the same observations: episodes of
 the env (YCB objects: needs ``$ACTIVEGRASP_YCB_DIR``) are run until ``--decisions`` decisions were made; at
@@ -32,6 +36,25 @@ def default_selectors() -> list[str]:
 
     names = available_selectors(importable_only=True)
     return [n for n in DEFAULT_ORDER if n in names] + [n for n in names if n not in DEFAULT_ORDER]
+
+
+CHECKPOINT_SELECTORS = ("activegrasp", "activegrasp-means")
+"""Selectors that take a grasp-model checkpoint in a ``NAME=CHECKPOINT`` spec."""
+
+
+def build_selector(spec: str):
+    """A selector from a name, an import path, or ``NAME=CHECKPOINT`` (NAME one of :data:`CHECKPOINT_SELECTORS`)."""
+    from policies.views import make_selector
+
+    if "=" not in spec:
+        return make_selector(spec)
+    name, ckpt = spec.split("=", 1)
+    if name not in CHECKPOINT_SELECTORS:
+        raise ValueError(f"selector spec {spec!r}: only {', '.join(CHECKPOINT_SELECTORS)} take '=CHECKPOINT' (a grasp "
+                         f"model checkpoint), got {name!r}")
+    if not os.path.isfile(ckpt):
+        raise FileNotFoundError(f"selector spec {spec!r}: no checkpoint file {ckpt!r}")
+    return make_selector(name, checkpoint=ckpt)
 
 
 def time_decisions(selectors: dict, env_id: str, decisions: int, seed: int, env_kwargs: dict | None = None,
@@ -115,16 +138,15 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--decisions", type=int, default=3, help="decisions timed per selector (episodes run until then)")
     ap.add_argument("--env", default="ActiveGrasp-YCB-v0")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--selectors", default=None, help="comma-separated names or import paths (default: all available)")
+    ap.add_argument("--selectors", default=None, help="comma-separated names, import paths or activegrasp=CHECKPOINT "
+                    "(default: all available)")
     a = ap.parse_args(argv)
-    from policies.views import make_selector
-
     names = a.selectors.split(",") if a.selectors else default_selectors()
     selectors = {}
     for n in names:
         t = time.perf_counter()
         try:
-            selectors[n] = make_selector(n)
+            selectors[n] = build_selector(n)
         except Exception as e:  # a selector that cannot be built is reported, the others are still timed
             print(f"{n}: skipped ({type(e).__name__}: {e})")
             continue

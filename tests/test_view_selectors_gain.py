@@ -122,6 +122,19 @@ def test_importing_the_registry_loads_neither_torch_nor_the_map():
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=120)
 
 
+def test_view_speed_specs_take_a_grasp_checkpoint_for_activegrasp_only(tmp_path):
+    from benchmarks.view_speed import build_selector
+
+    sel = build_selector(f"activegrasp={ROOT / 'assets' / 'models' / 'ebm_ycbcal.pt'}")
+    assert sel.name == "activegrasp" and sel.config.checkpoint.endswith("ebm_ycbcal.pt")
+    assert sel.model.calibration_temperature == pytest.approx(2.507, abs=1e-3)  # that file's T_cal (ebm.pt: 1.571)
+    with pytest.raises(ValueError, match="only activegrasp, activegrasp-means take"):
+        build_selector("fisherrf=x.pt")
+    with pytest.raises(FileNotFoundError, match="no checkpoint file"):
+        build_selector(f"activegrasp={tmp_path / 'missing.pt'}")
+    assert build_selector("random").name == "random"
+
+
 # ------------------------------------------------------------------------------------------------ TSDF
 def test_tsdf_of_a_plane_at_known_depth_crosses_zero_there():
     cfg = TSDFConfig()
