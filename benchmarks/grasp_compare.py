@@ -30,6 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
+from policies.grasping.centring import CentringConfig
+
 OUTCOMES = ("success", "drop", "fail", "invalid")
 
 
@@ -56,14 +58,24 @@ def parse_schedule(text: str):
     return SamplerConfig(levels=int(m[1]), steps_per_level=int(m[2]), refine_steps=int(m[3]))
 
 
+CENTRING_OPTIONS = {"centre": CentringConfig(), "centre-x": CentringConfig(axes=(0,))}
+"""``,OPTION`` of an EBM policy spec: centre the sampled grasps along x and y, or along x only (across the fingers)."""
+
+
 def make_policy(spec: str):
     """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint); an EBM spec
     may end in ``@LEVELSxSTEPS+REFINE`` for another Langevin schedule (``ebm@12x2+4``, ``mine=run/ckpt.pt@8x2+3``)
-    and in ``^T`` for another energy (sampling) temperature (``ebm^0.3``, ``ebm@12x2+4^0.4``)."""
+    and in ``^T`` for another energy (sampling) temperature (``ebm^0.3``, ``ebm@12x2+4^0.4``), then in ``,centre``
+    or ``,centre-x`` to centre the sampled grasps on the target points between the fingers (``ebm,centre``;
+    :data:`CENTRING_OPTIONS`, :mod:`policies.grasping.centring`)."""
     from policies.grasping.antipodal import AntipodalGraspPolicy
     from policies.grasping.ebm.policy import EBMGraspPolicy
 
     full = spec
+    spec, comma, option = spec.partition(",")
+    if comma and option not in CENTRING_OPTIONS:
+        raise ValueError(f"policy {full!r}: the options after ',' are {', '.join(CENTRING_OPTIONS)}, got {option!r}")
+    centring = CENTRING_OPTIONS[option] if comma else None
     spec, _, temp = spec.partition("^")
     try:
         energy_t = float(temp) if temp else None
@@ -72,15 +84,15 @@ def make_policy(spec: str):
     spec, _, schedule = spec.partition("@")
     sampler = parse_schedule(schedule) if schedule else None
     name, _, path = spec.partition("=")
-    label = name + (f"@{schedule}" if schedule else "") + (f"^{temp}" if temp else "")
+    label = name + (f"@{schedule}" if schedule else "") + (f"^{temp}" if temp else "") + (f",{option}" if comma else "")
     if path:
-        return label, EBMGraspPolicy(path, sampler=sampler, energy_temperature=energy_t)
-    if name == "antipodal" and not schedule and not temp:
+        return label, EBMGraspPolicy(path, sampler=sampler, energy_temperature=energy_t, centring=centring)
+    if name == "antipodal" and not schedule and not temp and not comma:
         return name, AntipodalGraspPolicy()
     if name == "ebm":
-        return label, EBMGraspPolicy(sampler=sampler, energy_temperature=energy_t)
+        return label, EBMGraspPolicy(sampler=sampler, energy_temperature=energy_t, centring=centring)
     raise ValueError(f"unknown policy {full!r}: use 'antipodal', 'ebm', NAME=CHECKPOINT.pt, the EBM ones optionally "
-                     "with @LEVELSxSTEPS+REFINE and ^ENERGY_TEMPERATURE")
+                     "with @LEVELSxSTEPS+REFINE, ^ENERGY_TEMPERATURE and ,centre")
 
 
 def trials(setting: str, n: int, seed: int, names: list[str]):

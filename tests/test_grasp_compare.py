@@ -28,6 +28,13 @@ def test_policy_specs():
         gc.make_policy("ebm^warm")
     with pytest.raises(ValueError, match="energy_temperature must be a finite number > 0"):
         gc.make_policy("ebm^0")
+    name, pol = gc.make_policy("ebm@8x2+3,centre")
+    assert name == "ebm@8x2+3,centre" and pol.centring is not None and pol.sampler.levels == 8
+    assert gc.make_policy("ebm")[1].centring is None
+    with pytest.raises(ValueError, match="the options after ',' are centre, centre-x"):
+        gc.make_policy("ebm,center")
+    with pytest.raises(ValueError, match="unknown policy"):
+        gc.make_policy("antipodal,centre")
 
 
 def test_tables_from_jsonl(tmp_path, capsys):

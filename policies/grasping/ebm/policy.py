@@ -17,6 +17,7 @@ from activegrasp_env.point_sets import model_input_points
 from activegrasp_env.types import RGBDView
 
 from ..base import GraspPolicy, empty_grasps
+from ..centring import CentringConfig, centre_grasps
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -59,8 +60,10 @@ class EBMGraspPolicy(GraspPolicy):
 
     def __init__(self, checkpoint: str | os.PathLike | GraspEnergyModel = DEFAULT_CHECKPOINT,
                  sampler: SamplerConfig | None = None, threads: int | None = None,
-                 energy_temperature: float | None = None):
-        """``energy_temperature``: sample from E_S at this temperature instead of the checkpoint's (a lower one
+                 energy_temperature: float | None = None, centring: "CentringConfig | bool | None" = None):
+        """``centring``: move the sampled grasps to the middle of the target points between their fingers before
+        ranking (:mod:`policies.grasping.centring`; ``True`` for its defaults; p_S is the model's for the moved
+        grasps). ``energy_temperature``: sample from E_S at this temperature instead of the checkpoint's (a lower one
         concentrates the Langevin chains on the energy's modes; the reported, calibrated p_S does not change,
         see ``ebm-sharp`` in docs/ebm.md). A given model is copied before its temperature is changed."""
         model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
@@ -71,6 +74,11 @@ class EBMGraspPolicy(GraspPolicy):
             model = copy.deepcopy(model)
             with torch.no_grad():
                 model.log_temperature.fill_(math.log(float(t)))
+        if centring is True:
+            centring = CentringConfig()
+        if centring is not None and centring is not False and not isinstance(centring, CentringConfig):
+            raise TypeError(f"centring must be a CentringConfig, True, False or None, got {type(centring).__name__}")
+        self.centring = centring or None
         self.model = model
         self.energy_temperature = energy_temperature
         self.sampler = sampler or SamplerConfig()
@@ -121,6 +129,8 @@ class EBMGraspPolicy(GraspPolicy):
             t2 = time.perf_counter()
             with torch.no_grad():
                 w = torch.full(T.shape[:2], self.sampler.width)
+                if self.centring is not None:
+                    T = centre_grasps(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], self.centring)[None]
                 p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
             order = torch.argsort(p, descending=True, stable=True)[:max_grasps]

@@ -1,0 +1,97 @@
+"""Centring grasps on the target points between the fingers: known answers on a cylinder, limits, the policy option."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from policies.grasping.centring import CentringConfig, centre_grasps
+
+TOP_DOWN = torch.tensor([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # columns: x across the fingers, y closing, z approach (down)
+SIDE = torch.tensor([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # approach along world +x, closing along world y
+
+
+def _cylinder(radius=0.033, height=0.12, n=4000, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    th, z = torch.rand(n, generator=g) * 2 * math.pi, torch.rand(n, generator=g) * height
+    return torch.stack([radius * torch.cos(th), radius * torch.sin(th), z], 1)
+
+
+def _poses(rotations, positions):
+    T = torch.eye(4).repeat(len(positions), 1, 1)
+    T[:, :3, :3] = torch.stack(rotations)
+    T[:, :3, 3] = torch.tensor(positions)
+    return T
+
+
+def test_off_axis_grasps_on_a_can_move_to_its_axis_without_turning():
+    pts = _cylinder()
+    T = _poses([TOP_DOWN, TOP_DOWN, SIDE, SIDE], [[0.02, 0.0, 0.12], [-0.015, 0.01, 0.12], [0.0, 0.02, 0.06], [0.0, 0.0, 0.06]])
+    out = centre_grasps(T, torch.full((4,), 0.08), pts)
+    assert torch.equal(out[:, :3, :3], T[:, :3, :3])  # orientation kept
+    xy = out[:, :2, 3]
+    assert xy[:3].abs().max() < 2e-3, xy  # the chord grasps now close through the axis (world x, y ~ 0)
+    assert torch.allclose(out[:2, 2, 3], T[:2, 2, 3])  # a top-down grasp does not move along its approach
+    assert torch.allclose(out[3, :3, 3], T[3, :3, 3], atol=2e-3)  # already centred: stays (within the midrange's noise)
+
+
+def test_grasps_far_from_the_points_and_limits_are_respected():
+    pts = _cylinder()
+    far = _poses([TOP_DOWN], [[0.5, 0.5, 0.12]])  # no target point between the fingers
+    assert torch.equal(centre_grasps(far, torch.full((1,), 0.08), pts), far)
+    T = _poses([TOP_DOWN], [[0.03, 0.0, 0.12]])
+    out = centre_grasps(T, torch.full((1,), 0.08), pts, CentringConfig(max_shift=0.01))
+    assert (out[0, :3, 3] - T[0, :3, 3]).norm() == pytest.approx(0.01, abs=1e-6)
+    only_y = centre_grasps(_poses([TOP_DOWN], [[0.02, 0.01, 0.12]]), torch.full((1,), 0.08), pts, CentringConfig(axes=(1,)))
+    assert only_y[0, 0, 3] == pytest.approx(0.02) and abs(float(only_y[0, 1, 3])) < 2e-3
+
+
+def test_a_move_that_would_run_a_finger_into_the_object_is_undone():
+    can = _cylinder(radius=0.02)
+    g = torch.Generator().manual_seed(1)
+    post = torch.tensor([0.0, 0.05, 0.12]) + (torch.rand(200, 3, generator=g) - 0.5) * 0.008  # beside the can, where a
+    pts = torch.cat([can, post])  # centred finger would come down; outside the closing region (|y| > 4 cm)
+    T = _poses([TOP_DOWN], [[0.02, 0.0, 0.12]])  # a chord grasp 2 cm off the axis
+    guarded = centre_grasps(T, torch.full((1,), 0.08), pts)
+    free = centre_grasps(T, torch.full((1,), 0.08), pts, CentringConfig(finger_guard=False))
+    assert abs(float(free[0, 0, 3])) < 2e-3  # without the guard it moves onto the axis, into the post
+    assert torch.equal(guarded, T)
+
+
+def test_bad_arguments_are_clear_errors():
+    with pytest.raises(ValueError, match="window > 0"):
+        CentringConfig(window=0)
+    with pytest.raises(ValueError, match="pad_z"):
+        CentringConfig(pad_z=(0.01, -0.04))
+    with pytest.raises(ValueError, match="axes"):
+        CentringConfig(axes=(2,))
+    with pytest.raises(ValueError, match=r"T \(G, 4, 4\)"):
+        centre_grasps(torch.eye(4), torch.ones(1), _cylinder())
+    with pytest.raises(ValueError, match=r"target_points \(M, 3\)"):
+        centre_grasps(torch.eye(4)[None], torch.ones(1), torch.zeros(5, 4))
+
+
+def test_ebm_policy_option_moves_grasps_and_scores_the_moved_ones():
+    from activegrasp_env.point_sets import model_input_points
+    from policies.grasping.ebm.model import GraspEnergyModel
+    from policies.grasping.ebm.network import NetworkConfig
+    from policies.grasping.ebm.policy import EBMGraspPolicy
+    from policies.grasping.ebm.sampler import SamplerConfig
+
+    torch.manual_seed(0)
+    model = GraspEnergyModel(NetworkConfig(channels=8, hidden=32)).eval()
+    rng = np.random.default_rng(0)
+    tgt = _cylinder().numpy() + [0.5, 0.0, 0.0]
+    pts = model_input_points(tgt, rng.normal(size=(300, 3)) * 0.1 + [0.5, 0, 0])
+    sampler = SamplerConfig(num_grasps=32, levels=3, steps_per_level=1, refine_steps=1)
+    plain, centred = EBMGraspPolicy(model, sampler), EBMGraspPolicy(model, sampler, centring=True)
+    r0, p0 = plain.from_points(pts, 32, seed=0)
+    r1, p1 = centred.from_points(pts, 32, seed=0)
+    assert not np.allclose(r0[:, :3], r1[:, :3])  # moved...
+    key = lambda r: np.round(r[:, 3:], 6).tolist()  # ...but the same set of orientations (ranked anew)
+    assert sorted(key(r0)) == sorted(key(r1))
+    np.testing.assert_allclose(centred.score(pts, r1), p1, rtol=1e-5)  # p_S is the model's for the moved grasps
+    with pytest.raises(TypeError, match="centring must be a CentringConfig"):
+        EBMGraspPolicy(model, sampler, centring="yes")
