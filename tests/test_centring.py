@@ -29,12 +29,15 @@ def _poses(rotations, positions):
 def test_off_axis_grasps_on_a_can_move_to_its_axis_without_turning():
     pts = _cylinder()
     T = _poses([TOP_DOWN, TOP_DOWN, SIDE, SIDE], [[0.02, 0.0, 0.12], [-0.015, 0.01, 0.12], [0.0, 0.02, 0.06], [0.0, 0.0, 0.06]])
-    out = centre_grasps(T, torch.full((4,), 0.08), pts)
+    out = centre_grasps(T, torch.full((4,), 0.08), pts, CentringConfig(axes=(0, 1)))
     assert torch.equal(out[:, :3, :3], T[:, :3, :3])  # orientation kept
     xy = out[:, :2, 3]
     assert xy[:3].abs().max() < 2e-3, xy  # the chord grasps now close through the axis (world x, y ~ 0)
     assert torch.allclose(out[:2, 2, 3], T[:2, 2, 3])  # a top-down grasp does not move along its approach
     assert torch.allclose(out[3, :3, 3], T[3, :3, 3], atol=2e-3)  # already centred: stays (within the midrange's noise)
+    x_only = centre_grasps(T, torch.full((4,), 0.08), pts)  # the default: across the fingers only
+    assert abs(float(x_only[0, 0, 3])) < 2e-3 and float(x_only[1, 1, 3]) == pytest.approx(0.01)
+    assert float(x_only[2, 1, 3]) == pytest.approx(0.02)  # the side grasp's offset is along its closing axis: kept
 
 
 def test_grasps_far_from_the_points_and_limits_are_respected():
@@ -46,18 +49,6 @@ def test_grasps_far_from_the_points_and_limits_are_respected():
     assert (out[0, :3, 3] - T[0, :3, 3]).norm() == pytest.approx(0.01, abs=1e-6)
     only_y = centre_grasps(_poses([TOP_DOWN], [[0.02, 0.01, 0.12]]), torch.full((1,), 0.08), pts, CentringConfig(axes=(1,)))
     assert only_y[0, 0, 3] == pytest.approx(0.02) and abs(float(only_y[0, 1, 3])) < 2e-3
-
-
-def test_a_move_that_would_run_a_finger_into_the_object_is_undone():
-    can = _cylinder(radius=0.02)
-    g = torch.Generator().manual_seed(1)
-    post = torch.tensor([0.0, 0.05, 0.12]) + (torch.rand(200, 3, generator=g) - 0.5) * 0.008  # beside the can, where a
-    pts = torch.cat([can, post])  # centred finger would come down; outside the closing region (|y| > 4 cm)
-    T = _poses([TOP_DOWN], [[0.02, 0.0, 0.12]])  # a chord grasp 2 cm off the axis
-    guarded = centre_grasps(T, torch.full((1,), 0.08), pts)
-    free = centre_grasps(T, torch.full((1,), 0.08), pts, CentringConfig(finger_guard=False))
-    assert abs(float(free[0, 0, 3])) < 2e-3  # without the guard it moves onto the axis, into the post
-    assert torch.equal(guarded, T)
 
 
 def test_bad_arguments_are_clear_errors():

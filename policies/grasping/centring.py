@@ -10,8 +10,7 @@ of the target points that lie in the region the closing fingers sweep:
   midrange, not the mean: a view sees one side of an object, so its points are denser there);
 * repeated ``iterations`` times (a shift changes which points are in the window), each shift at most
   ``max_shift``, the total at most ``max_shift`` too; grasps with fewer than ``min_points`` points in the region
-  stay where they are; a move that puts more target points inside the open fingers than before is undone
-  (``finger_guard``). Orientation and opening never change.
+  stay where they are. Orientation and opening never change.
 
 Observations only: the points are the policy's input (what the camera saw of the target).
 """
@@ -39,13 +38,9 @@ class CentringConfig:
     """Fewer target points than this in the region: the grasp is left as it is."""
     iterations: int = 4
     """Re-centring passes."""
-    axes: tuple[int, ...] = (0, 1)
-    """Grasp-frame axes to centre along: 0 = x (across the fingers), 1 = y (the closing direction)."""
-    finger_guard: bool = True
-    """Undo a move that puts more target points inside the open fingers than before (the fingers would run into
-    the object on the way in: a bowl's wall, a box's side)."""
-    finger_size: tuple[float, float] = (0.01, 0.02)
-    """Half-width along x and thickness along y (m) of a finger, for ``finger_guard``."""
+    axes: tuple[int, ...] = (0,)
+    """Grasp-frame axes to centre along: 0 = x (across the fingers), 1 = y (the closing direction). x alone is the
+    default: on 40 validation trials it beat x and y (34 vs 32 of 40 successes, the shipped ``ebm`` 28)."""
 
     def __post_init__(self):
         if not (self.window > 0 and self.max_shift >= 0 and self.min_points >= 1 and self.iterations >= 0):
@@ -90,14 +85,6 @@ def _centre(torch, T, width, target_points, cfg: CentringConfig):
         new = total + step
         n = new.norm(dim=1, keepdim=True)
         total = torch.where(n > cfg.max_shift, new * (cfg.max_shift / n.clamp_min(1e-12)), new)
-    if cfg.finger_guard:
-        def in_fingers(p):
-            y = p[..., 1].abs() - width[:, None] / 2
-            return ((p[..., 0].abs() <= cfg.finger_size[0]) & (y >= 0) & (y <= cfg.finger_size[1])
-                    & (p[..., 2] >= cfg.pad_z[0]) & (p[..., 2] <= cfg.pad_z[1])).sum(1)
-
-        worse = in_fingers(local0 - total[:, None]) > in_fingers(local0)
-        total = torch.where(worse[:, None], torch.zeros_like(total), total)
     out = T.clone()
     out[:, :3, 3] = t0 + (R @ total[..., None])[..., 0]
     return out
