@@ -58,16 +58,18 @@ def parse_schedule(text: str):
     return SamplerConfig(levels=int(m[1]), steps_per_level=int(m[2]), refine_steps=int(m[3]))
 
 
-CENTRING_OPTIONS = {"centre": CentringConfig(), "centre-xy": CentringConfig(axes=(0, 1))}
-"""``,OPTION`` of an EBM policy spec: centre the sampled grasps along x (across the fingers; the default of
-:class:`~policies.grasping.centring.CentringConfig`), or along x and the closing direction y."""
+CENTRING_OPTIONS = {"centre": CentringConfig(), "centre-keep": CentringConfig(demote_collisions=False),
+                    "centre-xy": CentringConfig(axes=(0, 1), demote_collisions=False)}
+"""``,OPTION`` of an EBM policy spec: centre the sampled grasps along x (across the fingers; the defaults of
+:class:`~policies.grasping.centring.CentringConfig`, moves that put a finger into observed points ranked last),
+the same without that demotion, or along x and the closing direction y (no demotion)."""
 
 
 def make_policy(spec: str):
     """``antipodal``, ``ebm`` (the shipped checkpoint) or ``NAME=CHECKPOINT`` (an EBM checkpoint); an EBM spec
     may end in ``@LEVELSxSTEPS+REFINE`` for another Langevin schedule (``ebm@12x2+4``, ``mine=run/ckpt.pt@8x2+3``)
     and in ``^T`` for another energy (sampling) temperature (``ebm^0.3``, ``ebm@12x2+4^0.4``), then in ``,centre``
-    or ``,centre-xy`` to centre the sampled grasps on the target points between the fingers (``ebm,centre``;
+    ``,centre-keep`` or ``,centre-xy`` to centre the sampled grasps on the target points between the fingers (``ebm,centre``;
     :data:`CENTRING_OPTIONS`, :mod:`policies.grasping.centring`)."""
     from policies.grasping.antipodal import AntipodalGraspPolicy
     from policies.grasping.ebm.policy import EBMGraspPolicy

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.grasping.centring import CentringConfig, centre_grasps
+from policies.grasping.centring import CentringConfig, centre_and_flag, centre_grasps, finger_hits
 
 TOP_DOWN = torch.tensor([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # columns: x across the fingers, y closing, z approach (down)
 SIDE = torch.tensor([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # approach along world +x, closing along world y
@@ -49,6 +49,19 @@ def test_grasps_far_from_the_points_and_limits_are_respected():
     assert (out[0, :3, 3] - T[0, :3, 3]).norm() == pytest.approx(0.01, abs=1e-6)
     only_y = centre_grasps(_poses([TOP_DOWN], [[0.02, 0.01, 0.12]]), torch.full((1,), 0.08), pts, CentringConfig(axes=(1,)))
     assert only_y[0, 0, 3] == pytest.approx(0.02) and abs(float(only_y[0, 1, 3])) < 2e-3
+
+
+def test_a_move_that_runs_a_finger_into_a_neighbour_is_flagged():
+    can = _cylinder(radius=0.02)
+    g = torch.Generator().manual_seed(1)
+    post = torch.tensor([0.0, 0.05, 0.12]) + (torch.rand(200, 3, generator=g) - 0.5) * 0.008  # a neighbour beside the
+    T = _poses([TOP_DOWN, TOP_DOWN], [[0.02, 0.0, 0.12], [-0.02, 0.0, 0.06]])  # can, where a centred finger comes down
+    w = torch.full((2,), 0.08)
+    assert finger_hits(T, w, post).tolist() == [0, 0]
+    moved, demoted = centre_and_flag(T, w, can, torch.cat([can, post]))
+    assert moved[:, :2, 3].abs().max() < 2e-3  # both chord grasps centred on the can's axis...
+    assert finger_hits(moved, w, post).tolist()[0] > 0 and demoted.tolist() == [True, False]  # ...the first into the post
+    assert centre_and_flag(T, w, can, post, CentringConfig(demote_collisions=False))[1] is None
 
 
 def test_bad_arguments_are_clear_errors():

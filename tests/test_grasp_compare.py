@@ -31,7 +31,7 @@ def test_policy_specs():
     name, pol = gc.make_policy("ebm@8x2+3,centre")
     assert name == "ebm@8x2+3,centre" and pol.centring is not None and pol.sampler.levels == 8
     assert gc.make_policy("ebm")[1].centring is None
-    with pytest.raises(ValueError, match="the options after ',' are centre, centre-xy"):
+    with pytest.raises(ValueError, match="the options after ',' are centre, centre-keep, centre-xy"):
         gc.make_policy("ebm,center")
     with pytest.raises(ValueError, match="unknown policy"):
         gc.make_policy("antipodal,centre")

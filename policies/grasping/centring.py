@@ -38,6 +38,11 @@ class CentringConfig:
     """Fewer target points than this in the region: the grasp is left as it is."""
     iterations: int = 4
     """Re-centring passes."""
+    demote_collisions: bool = True
+    """A policy ranks a moved grasp whose open fingers hold more observed points (target or not) than before the
+    move after every other grasp (:func:`finger_hits`): in clutter a move can put a finger into a neighbour."""
+    finger_size: tuple[float, float] = (0.01, 0.02)
+    """Half-width along x and thickness along y (m) of a finger, for :func:`finger_hits`."""
     axes: tuple[int, ...] = (0,)
     """Grasp-frame axes to centre along: 0 = x (across the fingers), 1 = y (the closing direction). x alone is the
     default: on 40 validation trials it beat x and y (34 vs 32 of 40 successes, the shipped ``ebm`` 28)."""
@@ -88,3 +93,26 @@ def _centre(torch, T, width, target_points, cfg: CentringConfig):
     out = T.clone()
     out[:, :3, 3] = t0 + (R @ total[..., None])[..., 0]
     return out
+
+
+def finger_hits(T: "torch.Tensor", width: "torch.Tensor", points: "torch.Tensor",
+                cfg: CentringConfig = CentringConfig()) -> "torch.Tensor":
+    """(G,) how many of ``points`` (M, 3) lie inside the two open fingers of grasps ``T`` (G, 4, 4), ``width`` (G,):
+    boxes ``finger_size`` beside the opening, along the pads' span ``pad_z``."""
+    import torch
+
+    with torch.no_grad():
+        p = (points[None] - T[:, None, :3, 3]) @ T[:, :3, :3]
+        y = p[..., 1].abs() - width[:, None] / 2
+        return ((p[..., 0].abs() <= cfg.finger_size[0]) & (y >= 0) & (y <= cfg.finger_size[1])
+                & (p[..., 2] >= cfg.pad_z[0]) & (p[..., 2] <= cfg.pad_z[1])).sum(1)
+
+
+def centre_and_flag(T: "torch.Tensor", width: "torch.Tensor", target_points: "torch.Tensor", points: "torch.Tensor",
+                    cfg: CentringConfig = CentringConfig()) -> tuple["torch.Tensor", "torch.Tensor | None"]:
+    """:func:`centre_grasps` on the ``target_points``, and which moved grasps to rank last (their open fingers hold
+    more of all observed ``points`` than before the move; None without ``demote_collisions``)."""
+    moved = centre_grasps(T, width, target_points, cfg)
+    if not cfg.demote_collisions:
+        return moved, None
+    return moved, finger_hits(moved, width, points, cfg) > finger_hits(T, width, points, cfg)

@@ -17,7 +17,7 @@ from activegrasp_env.point_sets import model_input_points
 from activegrasp_env.types import RGBDView
 
 from ..base import GraspPolicy, empty_grasps
-from ..centring import CentringConfig, centre_grasps
+from ..centring import CentringConfig, centre_and_flag
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -129,11 +129,14 @@ class EBMGraspPolicy(GraspPolicy):
             t2 = time.perf_counter()
             with torch.no_grad():
                 w = torch.full(T.shape[:2], self.sampler.width)
+                demoted = None
                 if self.centring is not None:
-                    T = centre_grasps(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], self.centring)[None]
+                    moved, demoted = centre_and_flag(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], pts[0, :, :3], self.centring)
+                    T = moved[None]
                 p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
-            order = torch.argsort(p, descending=True, stable=True)[:max_grasps]
+            key = p if demoted is None else p - 2.0 * demoted.to(p.dtype)  # demoted grasps after all others
+            order = torch.argsort(key, descending=True, stable=True)[:max_grasps]
             out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
             out[: len(order)] = rows[order].double().numpy()
             prob[: len(order)] = p[order].double().numpy()
