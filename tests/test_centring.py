@@ -62,6 +62,9 @@ def test_a_move_that_runs_a_finger_into_a_neighbour_is_flagged():
     assert moved[:, :2, 3].abs().max() < 2e-3  # both chord grasps centred on the can's axis...
     assert finger_hits(moved, w, post).tolist()[0] > 0 and demoted.tolist() == [True, False]  # ...the first into the post
     assert centre_and_flag(T, w, can, post, CentringConfig(demote_collisions=False))[1] is None
+    tilted = _poses([SIDE], [[0.0, 0.0, 0.13]])  # a side grasp above the can's top: centring moves it down, onto it
+    moved, demoted = centre_and_flag(tilted, w[:1], can, can)
+    assert float(moved[0, 2, 3]) < 0.13 - 0.005 and demoted.tolist() == [True]
 
 
 def test_bad_arguments_are_clear_errors():

@@ -41,6 +41,10 @@ class CentringConfig:
     demote_collisions: bool = True
     """A policy ranks a moved grasp whose open fingers hold more observed points (target or not) than before the
     move after every other grasp (:func:`finger_hits`): in clutter a move can put a finger into a neighbour."""
+    demote_drop: float = 0.005
+    """With ``demote_collisions``, a grasp the move took more than this (m) down in the world's z is ranked last
+    too: the table under a grasp is seen too sparsely for :func:`finger_hits`, and a lower grasp is what the
+    planner then rejects (in clutter, 2 of 24 YCB trials lost every row that way)."""
     finger_size: tuple[float, float] = (0.01, 0.02)
     """Half-width along x and thickness along y (m) of a finger, for :func:`finger_hits`."""
     axes: tuple[int, ...] = (0,)
@@ -111,8 +115,10 @@ def finger_hits(T: "torch.Tensor", width: "torch.Tensor", points: "torch.Tensor"
 def centre_and_flag(T: "torch.Tensor", width: "torch.Tensor", target_points: "torch.Tensor", points: "torch.Tensor",
                     cfg: CentringConfig = CentringConfig()) -> tuple["torch.Tensor", "torch.Tensor | None"]:
     """:func:`centre_grasps` on the ``target_points``, and which moved grasps to rank last (their open fingers hold
-    more of all observed ``points`` than before the move; None without ``demote_collisions``)."""
+    more of all observed ``points`` than before the move, or the move took them more than ``demote_drop`` down;
+    None without ``demote_collisions``)."""
     moved = centre_grasps(T, width, target_points, cfg)
     if not cfg.demote_collisions:
         return moved, None
-    return moved, finger_hits(moved, width, points, cfg) > finger_hits(T, width, points, cfg)
+    lower = (T[:, 2, 3] - moved[:, 2, 3]) > cfg.demote_drop
+    return moved, lower | (finger_hits(moved, width, points, cfg) > finger_hits(T, width, points, cfg))
