@@ -41,10 +41,16 @@ class CentringConfig:
     demote_collisions: bool = True
     """A policy ranks a moved grasp whose open fingers hold more observed points (target or not) than before the
     move after every other grasp (:func:`finger_hits`): in clutter a move can put a finger into a neighbour."""
+    finger_tolerance: int = 2
+    """With ``demote_collisions``, a grasp whose open fingers hold more observed points than this is ranked last."""
     demote_drop: float = 0.005
     """With ``demote_collisions``, a grasp the move took more than this (m) down in the world's z is ranked last
     too: the table under a grasp is seen too sparsely for :func:`finger_hits`, and a lower grasp is what the
     planner then rejects (in clutter, 2 of 24 YCB trials lost every row that way)."""
+    obstacle_radius: float = 0.2
+    """:func:`nearby_points`: the views' points within this distance (m) of the target's centroid are checked."""
+    max_obstacle_points: int = 20000
+    """:func:`nearby_points` keeps at most this many (an evenly strided subset, deterministic)."""
     finger_size: tuple[float, float] = (0.01, 0.02)
     """Half-width along x and thickness along y (m) of a finger, for :func:`finger_hits`."""
     axes: tuple[int, ...] = (0,)
@@ -121,4 +127,16 @@ def centre_and_flag(T: "torch.Tensor", width: "torch.Tensor", target_points: "to
     if not cfg.demote_collisions:
         return moved, None
     lower = (T[:, 2, 3] - moved[:, 2, 3]) > cfg.demote_drop
-    return moved, lower | (finger_hits(moved, width, points, cfg) > finger_hits(T, width, points, cfg))
+    return moved, lower | (finger_hits(moved, width, points, cfg) > cfg.finger_tolerance)
+
+
+def nearby_points(points, centre, cfg: CentringConfig = CentringConfig()):
+    """The (K, 3) rows of ``points`` (N, 3) within ``obstacle_radius`` of ``centre``, at most ``max_obstacle_points``
+    of them (every k-th): the dense cloud :func:`finger_hits` needs (the model's 1024 input points are too sparse
+    to see a neighbour between two fingers)."""
+    import numpy as np
+
+    pts = np.asarray(points, np.float32)
+    near = pts[np.linalg.norm(pts - np.asarray(centre, np.float32), axis=1) <= cfg.obstacle_radius]
+    step = max(1, -(-len(near) // cfg.max_obstacle_points))
+    return near[::step]

@@ -17,7 +17,7 @@ from activegrasp_env.point_sets import model_input_points
 from activegrasp_env.types import RGBDView
 
 from ..base import GraspPolicy, empty_grasps
-from ..centring import CentringConfig, centre_and_flag
+from ..centring import CentringConfig, centre_and_flag, nearby_points
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -98,7 +98,10 @@ class EBMGraspPolicy(GraspPolicy):
         bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
         if len(tgt) == 0:
             return empty_grasps(max_grasps), np.full(max_grasps, np.nan)
-        return self.from_points(model_input_points(tgt, bg), max_grasps, seed)
+        dense = None
+        if self.centring is not None and self.centring.demote_collisions:
+            dense = nearby_points(np.concatenate([tgt, bg]), tgt.mean(0), self.centring)
+        return self.from_points(model_input_points(tgt, bg), max_grasps, seed, dense)
 
     @torch.no_grad()
     def score(self, points: np.ndarray, grasps: np.ndarray) -> np.ndarray:
@@ -111,8 +114,11 @@ class EBMGraspPolicy(GraspPolicy):
         scene = self.model.encode(pts)
         return self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp().numpy()
 
-    def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4)."""
+    def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None,
+                    obstacle_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4).
+        ``obstacle_points`` (M, 3): the denser cloud centring checks the moved fingers against (default: the
+        input points; :meth:`predict` passes the views' points near the target)."""
         from .losses import sigma_of
 
         old = torch.get_num_threads()
@@ -131,7 +137,8 @@ class EBMGraspPolicy(GraspPolicy):
                 w = torch.full(T.shape[:2], self.sampler.width)
                 demoted = None
                 if self.centring is not None:
-                    moved, demoted = centre_and_flag(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], pts[0, :, :3], self.centring)
+                    obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
+                    moved, demoted = centre_and_flag(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], obst, self.centring)
                     T = moved[None]
                 p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
