@@ -219,7 +219,8 @@ def test_grasp_policy_registry():
     from policies.grasping.registry import (GraspPolicyNotFoundError, available_grasp_policies, make_grasp_policy,
                                             register_grasp_policy, unregister_grasp_policy)
 
-    assert {"antipodal", "ebm", "ebm-uncalibrated", "ebm-ycbcal"} <= set(available_grasp_policies())
+    assert {"antipodal", "ebm", "ebm-uncalibrated", "ebm-ycbcal", "ebm-centred"} <= set(available_grasp_policies())
+    assert make_grasp_policy("ebm-centred").centring is not None and make_grasp_policy("ebm").centring is None
     # the YCB-calibrated file: the shipped weights and energy, another calibration temperature only
     import torch
 

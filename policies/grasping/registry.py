@@ -9,6 +9,9 @@ name                   what                                                   ne
 ``ebm``                :class:`~policies.grasping.ebm.policy.EBMGraspPolicy`  ``assets/models/ebm.pt`` (the calibrated model)
 ``ebm-uncalibrated``   ``EBMGraspPolicy`` on the uncalibrated checkpoint     ``assets/models/ebm_uncalibrated.pt``
 ``ebm-ycbcal``         ``EBMGraspPolicy``, p_S calibrated on YCB grasps        ``assets/models/ebm_ycbcal.pt``
+``ebm-centred``        ``EBMGraspPolicy(centring=True)``: ``ebm``'s samples     ``assets/models/ebm.pt``
+                       centred on the target points between the fingers
+                       (:mod:`policies.grasping.centring`)
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -52,6 +55,9 @@ _BUILTIN: dict[str, _Entry] = {
     # the same weights and energy as ebm.pt; T_cal fitted on executed grasps of YCB scenes (assets/models/MODEL_CARD.md)
     "ebm-ycbcal": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy", {"checkpoint": MODELS_DIR / "ebm_ycbcal.pt"},
                          MODELS_DIR / "ebm_ycbcal.pt"),
+    # ebm.pt's samples moved to the middle of what the fingers close on (docs/ebm.md#centring-the-sampled-grasps)
+    "ebm-centred": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy", {"checkpoint": MODELS_DIR / "ebm.pt", "centring": True},
+                          MODELS_DIR / "ebm.pt"),
 }
 _REGISTRY: dict[str, _Entry] = dict(_BUILTIN)
 
