@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from policies.grasping.centring import CentringConfig, centre_and_flag, centre_grasps, finger_hits
+from policies.grasping.centring import CentringConfig, centre_grasps, demoted, finger_hits
 
 TOP_DOWN = torch.tensor([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]])  # columns: x across the fingers, y closing, z approach (down)
 SIDE = torch.tensor([[0.0, 0, 1], [0, 1, 0], [-1, 0, 0]])  # approach along world +x, closing along world y
@@ -58,13 +58,13 @@ def test_a_move_that_runs_a_finger_into_a_neighbour_is_flagged():
     T = _poses([TOP_DOWN, TOP_DOWN], [[0.02, 0.0, 0.12], [-0.02, 0.0, 0.06]])  # can, where a centred finger comes down
     w = torch.full((2,), 0.08)
     assert finger_hits(T, w, post).tolist() == [0, 0]
-    moved, demoted = centre_and_flag(T, w, can, torch.cat([can, post]))
+    moved = centre_grasps(T, w, can)
     assert moved[:, :2, 3].abs().max() < 2e-3  # both chord grasps centred on the can's axis...
-    assert finger_hits(moved, w, post).tolist()[0] > 0 and demoted.tolist() == [True, False]  # ...the first into the post
-    assert centre_and_flag(T, w, can, post, CentringConfig(demote_collisions=False))[1] is None
+    assert finger_hits(moved, w, post).tolist()[0] > 0
+    assert demoted(T, moved, w, torch.cat([can, post])).tolist() == [True, False]  # ...the first into the post
     tilted = _poses([SIDE], [[0.0, 0.0, 0.13]])  # a side grasp above the can's top: centring moves it down, onto it
-    moved, demoted = centre_and_flag(tilted, w[:1], can, can)
-    assert float(moved[0, 2, 3]) < 0.13 - 0.005 and demoted.tolist() == [True]
+    moved = centre_grasps(tilted, w[:1], can)
+    assert float(moved[0, 2, 3]) < 0.13 - 0.005 and demoted(tilted, moved, w[:1], post).tolist() == [True]
 
 
 def test_bad_arguments_are_clear_errors():
@@ -100,5 +100,15 @@ def test_ebm_policy_option_moves_grasps_and_scores_the_moved_ones():
     key = lambda r: np.round(r[:, 3:], 6).tolist()  # ...but the same set of orientations (ranked anew)
     assert sorted(key(r0)) == sorted(key(r1))
     np.testing.assert_allclose(centred.score(pts, r1), p1, rtol=1e-5)  # p_S is the model's for the moved grasps
+    # demotion checked a chunk at a time gives the first rows of checking every grasp
+    g = torch.Generator().manual_seed(3)
+    T = _poses([TOP_DOWN] * 300, (torch.rand(300, 3, generator=g) * 0.1 - 0.05 + torch.tensor([0.0, 0.0, 0.1])).tolist())
+    moved, wid = centre_grasps(T, torch.full((300,), 0.08), pts_can := _cylinder()), torch.full((300,), 0.08)
+    order = torch.randperm(300, generator=g)
+    bad = demoted(T, moved, wid, pts_can)
+    full = torch.cat([order[~bad[order]], order[bad[order]]])
+    assert 0 < int(bad.sum()) < 300
+    for k in (1, 16, 100, 299):
+        assert torch.equal(centred._demote(order, T, moved, wid, pts_can, k, chunk=7)[:k], full[:k])
     with pytest.raises(TypeError, match="centring must be a CentringConfig"):
         EBMGraspPolicy(model, sampler, centring="yes")

@@ -118,16 +118,11 @@ def finger_hits(T: "torch.Tensor", width: "torch.Tensor", points: "torch.Tensor"
                 & (p[..., 2] >= cfg.pad_z[0]) & (p[..., 2] <= cfg.pad_z[1])).sum(1)
 
 
-def centre_and_flag(T: "torch.Tensor", width: "torch.Tensor", target_points: "torch.Tensor", points: "torch.Tensor",
-                    cfg: CentringConfig = CentringConfig()) -> tuple["torch.Tensor", "torch.Tensor | None"]:
-    """:func:`centre_grasps` on the ``target_points``, and which moved grasps to rank last (their open fingers hold
-    more of all observed ``points`` than before the move, or the move took them more than ``demote_drop`` down;
-    None without ``demote_collisions``)."""
-    moved = centre_grasps(T, width, target_points, cfg)
-    if not cfg.demote_collisions:
-        return moved, None
-    lower = (T[:, 2, 3] - moved[:, 2, 3]) > cfg.demote_drop
-    return moved, lower | (finger_hits(moved, width, points, cfg) > cfg.finger_tolerance)
+def demoted(before: "torch.Tensor", after: "torch.Tensor", width: "torch.Tensor", points: "torch.Tensor",
+            cfg: CentringConfig = CentringConfig()) -> "torch.Tensor":
+    """(G,) which moved grasps ``after`` (G, 4, 4) (centred from ``before``) to rank last: more than
+    ``finger_tolerance`` of ``points`` inside their open fingers, or more than ``demote_drop`` lower."""
+    return ((before[:, 2, 3] - after[:, 2, 3]) > cfg.demote_drop) | (finger_hits(after, width, points, cfg) > cfg.finger_tolerance)
 
 
 def nearby_points(points, centre, cfg: CentringConfig = CentringConfig()):

@@ -55,7 +55,7 @@ _BUILTIN: dict[str, _Entry] = {
     # the same weights and energy as ebm.pt; T_cal fitted on executed grasps of YCB scenes (assets/models/MODEL_CARD.md)
     "ebm-ycbcal": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy", {"checkpoint": MODELS_DIR / "ebm_ycbcal.pt"},
                          MODELS_DIR / "ebm_ycbcal.pt"),
-    # ebm.pt's samples moved to the middle of what the fingers close on (docs/ebm.md#centring-the-sampled-grasps)
+    # ebm.pt's samples moved to the middle of what the fingers close on (docs/ebm.md, "Centring the sampled grasps")
     "ebm-centred": _Entry("policies.grasping.ebm.policy:EBMGraspPolicy", {"checkpoint": MODELS_DIR / "ebm.pt", "centring": True},
                           MODELS_DIR / "ebm.pt"),
 }

@@ -17,7 +17,7 @@ from activegrasp_env.point_sets import model_input_points
 from activegrasp_env.types import RGBDView
 
 from ..base import GraspPolicy, empty_grasps
-from ..centring import CentringConfig, centre_and_flag, nearby_points
+from ..centring import CentringConfig, centre_grasps, demoted, nearby_points
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -114,6 +114,21 @@ class EBMGraspPolicy(GraspPolicy):
         scene = self.model.encode(pts)
         return self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp().numpy()
 
+    def _demote(self, order: torch.Tensor, sampled: torch.Tensor, moved: torch.Tensor, width: torch.Tensor,
+                obstacles: torch.Tensor, max_grasps: int, chunk: int = 64) -> torch.Tensor:
+        """``order`` (best first) with the demoted grasps (:func:`~policies.grasping.centring.demoted`) after the
+        others. Checked a chunk at a time down the ranking until ``max_grasps`` grasps pass: the first
+        ``max_grasps`` of the result are those of checking every grasp, at a fraction of the cost."""
+        keep, low = [], []
+        for i in range(0, len(order), chunk):
+            idx = order[i:i + chunk]
+            bad = demoted(sampled[idx], moved[idx], width[idx], obstacles, self.centring)
+            keep.append(idx[~bad])
+            low.append(idx[bad])
+            if sum(len(k) for k in keep) >= max_grasps:
+                return torch.cat(keep + low + [order[i + chunk:]])
+        return torch.cat(keep + low)
+
     def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None,
                     obstacle_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4).
@@ -135,15 +150,16 @@ class EBMGraspPolicy(GraspPolicy):
             t2 = time.perf_counter()
             with torch.no_grad():
                 w = torch.full(T.shape[:2], self.sampler.width)
-                demoted = None
+                sampled = T
                 if self.centring is not None:
-                    obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
-                    moved, demoted = centre_and_flag(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], obst, self.centring)
-                    T = moved[None]
+                    T = centre_grasps(T[0], w[0], pts[0, pts[0, :, 3] > 0.5, :3], self.centring)[None]
                 p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
-            key = p if demoted is None else p - 2.0 * demoted.to(p.dtype)  # demoted grasps after all others
-            order = torch.argsort(key, descending=True, stable=True)[:max_grasps]
+                order = torch.argsort(p, descending=True, stable=True)
+                if self.centring is not None and self.centring.demote_collisions:
+                    obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
+                    order = self._demote(order, sampled[0], T[0], w[0], obst, max_grasps)
+                order = order[:max_grasps]
             out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
             out[: len(order)] = rows[order].double().numpy()
             prob[: len(order)] = p[order].double().numpy()
