@@ -392,3 +392,11 @@ def test_ece_floor_of_a_calibrated_model_shrinks_with_the_sample():
     med_l, _ = ece_floor(large, draws=100)
     assert 0.05 < med_s < p95_s < 0.25 and med_l < 0.02  # ~1 / sqrt(n) per bin
     assert np.isnan(ece_floor(np.array([]))[0])
+
+
+def test_energy_eval_speed_times_a_small_network_and_rejects_bad_sizes():
+    from benchmarks.energy_eval_speed import main, time_evaluation
+
+    assert 0 < time_evaluation(8, 16, threads=1, repeats=1, grasps=8) < 30
+    with pytest.raises(SystemExit, match="expected CHANNELS/HIDDEN"):
+        main(["--sizes", "32x128"])
