@@ -15,22 +15,32 @@ import time
 
 
 def time_evaluation(channels: int, hidden: int, threads: int, repeats: int, grasps: int = 512) -> float:
-    """Median seconds of one energy + gradient evaluation for ``grasps`` grasps."""
+    """Median seconds of one energy + gradient evaluation for ``grasps`` grasps (torch's thread count restored)."""
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(threads)
+    try:
+        evaluate = _one_evaluation(channels, hidden, grasps)
+        times = []
+        for i in range(repeats + 2):
+            t = time.perf_counter()
+            evaluate()
+            if i >= 2:  # two warm-up calls
+                times.append(time.perf_counter() - t)
+        return statistics.median(times)
+    finally:
+        torch.set_num_threads(old)
+
+
+def _one_evaluation(channels: int, hidden: int, grasps: int):
+    """A closure running one evaluation of a random network of that size on a fixed random scene."""
     import torch
 
     from policies.grasping.ebm.model import GraspEnergyModel
     from policies.grasping.ebm.network import NetworkConfig
     from policies.grasping.ebm.sampler import SamplerConfig, initial_grasps
 
-    old = torch.get_num_threads()
-    torch.set_num_threads(threads)
-    try:
-        return _time(torch, GraspEnergyModel, NetworkConfig, SamplerConfig, initial_grasps, channels, hidden, repeats, grasps)
-    finally:
-        torch.set_num_threads(old)
-
-
-def _time(torch, GraspEnergyModel, NetworkConfig, SamplerConfig, initial_grasps, channels, hidden, repeats, grasps):
     g = torch.Generator().manual_seed(0)
     pts = torch.randn(1, 1024, 4, generator=g) * 0.05
     pts[..., 3] = (torch.arange(1024) < 512).float()
@@ -42,13 +52,7 @@ def _time(torch, GraspEnergyModel, NetworkConfig, SamplerConfig, initial_grasps,
         scene = model.encode(pts)
     T = initial_grasps(pts, grasps, SamplerConfig(), g)
     w = torch.full((1, grasps), 0.08)
-    times = []
-    for i in range(repeats + 2):
-        t = time.perf_counter()
-        model.energy_and_grad(scene, T, w, 0.1)
-        if i >= 2:
-            times.append(time.perf_counter() - t)
-    return statistics.median(times)
+    return lambda: model.energy_and_grad(scene, T, w, 0.1)
 
 
 def main(argv: list[str] | None = None) -> None:
