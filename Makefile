@@ -9,7 +9,7 @@ TEST_WORKERS ?= 2
 
 .PHONY: venv demo test test-fast bench clean
 
-$(STAMP): setup.cfg pyproject.toml
+$(STAMP): setup.cfg setup.py pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PIP) install --upgrade pip
 	# CPU build of PyTorch first: a bare `torch` requirement would pull a multi-GB CUDA build.

@@ -210,6 +210,7 @@ def _fetch_to_part(url: str, part: Path, timeout: float, progress=None) -> None:
         resp = urllib.request.urlopen(req, timeout=timeout)
     except urllib.error.HTTPError as e:
         if e.code == 416 and offset:  # nothing left to fetch (or a stale .part): let the hash decide
+            e.close()  # an HTTPError holds the response body open
             return
         raise
     with resp:

@@ -6,6 +6,8 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from activegrasp_assets import asset_path
+
 SCENE_FORMAT = 1
 
 
@@ -105,7 +107,7 @@ class Scene:
 
 
 # -- scene pools -------------------------------------------------------------------------------------------------
-SCENE_ASSETS_DIR = Path(__file__).resolve().parents[1] / "assets" / "scenes"
+SCENE_ASSETS_DIR = asset_path("scenes")
 """The scene files shipped in the repository: ``<set>/`` (fixed benchmark scenes) and ``pool/<set>/``."""
 
 

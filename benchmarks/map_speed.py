@@ -29,7 +29,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-SCENE_DIR = Path(__file__).resolve().parent.parent / "assets" / "scenes" / "ycb"
+from activegrasp_assets import asset_path
+
+SCENE_DIR = asset_path("scenes", "ycb")
 
 
 def _load() -> str:

@@ -36,8 +36,10 @@ from typing import Any, Callable
 
 import numpy as np
 
+from activegrasp_assets import asset_path
+
 ROOT = Path(__file__).resolve().parents[1]
-"""The project root (where ``assets/`` lives)."""
+"""The project root of a checkout (an installed package finds the shipped scenes through ``asset_path``)."""
 PROTOCOL_DIR = Path(__file__).resolve().parent / "protocols"
 """The shipped protocol files (``<name>.toml``)."""
 OBJECT_SETS = ("procedural", "ycb")
@@ -262,10 +264,13 @@ def _choice(name: str, v: Any, allowed: tuple[str, ...]) -> str:
 
 
 def _scene_dir(value: Any, base_dir: str | os.PathLike | None) -> Path:
-    """A relative folder is looked up next to the protocol file, then in the project root."""
+    """A relative folder is looked up next to the protocol file, then (``assets/...``) in the shipped files,
+    then in the project root of a checkout."""
     d = Path(_string("scenes.dir", value)).expanduser()
     tried = [d] if d.is_absolute() else [Path(base_dir) / d] if base_dir is not None else []
     if not d.is_absolute():
+        if len(d.parts) > 1 and d.parts[0] == "assets":
+            tried.append(asset_path(*d.parts[1:]))
         tried.append(ROOT / d)
     for c in tried:
         if (c / "index.json").is_file():

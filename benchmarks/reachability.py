@@ -17,10 +17,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
+from activegrasp_assets import asset_path
+
 import activegrasp_env  # noqa: F401  (registers the env ids)
 from activegrasp_env.protocol import ProtocolConfig, candidate_view_poses
 
-SCENES = Path(__file__).resolve().parents[1] / "assets" / "scenes"
+SCENES = asset_path("scenes")
 
 
 def scene_rows(object_set: str) -> list[tuple[str, int, int, float, float]]:

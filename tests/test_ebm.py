@@ -156,8 +156,12 @@ def test_langevin_concentrates_on_the_modes():
     T = langevin(TwoModes(modes), {}, start.contiguous(), SamplerConfig(), gen)
     u = torch.stack([se3.log(torch.linalg.inv(m) @ T[0]) for m in modes], 0)  # (2, G, 6)
     near = (u[..., :3].norm(dim=-1) < 0.01) & (u[..., 3:].norm(dim=-1) < 0.1)  # one std of the wells
-    assert near.any(0).float().mean() > 0.9, near.sum(1)
-    assert near[0].sum() > 25 and near[1].sum() > 25, near.sum(1)  # both modes populated (>= 10 % each)
+    # The chains are chaotic: the bits (and so these counts) differ between CPUs. Measured over 160 runs (seeds
+    # 0-79, with torch's AVX-512 and with its scalar kernels): the fraction near a mode is 0.927 +- 0.017 (min
+    # 0.879), the first mode holds 32.8 +- 5.0 chains (min 21), the second 204 +- 6.5. The bounds sit 7.5 and
+    # 5 standard deviations below those means; a sampler that does not move the chains scores ~0 on both.
+    assert near.any(0).float().mean() > 0.8, near.sum(1)
+    assert near[0].sum() >= 8 and near[1].sum() >= 8, near.sum(1)  # both modes populated
 
 
 def test_temperature_is_trained_and_can_be_frozen():

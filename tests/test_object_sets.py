@@ -290,7 +290,7 @@ def test_ycb_concurrent_builders_do_not_corrupt_the_cache(tmp_path):
         metas = [f.result() for f in futs]
     assert metas[0]["urdf"] == metas[1]["urdf"]
     col = Path(metas[0]["urdf"]).parent / "collision.obj"
-    assert sum(1 for line in col.open() if line.startswith("o ")) == metas[0]["hulls"] >= 1
+    assert vhacd_mod.count_obj_groups(col) == metas[0]["hulls"] >= 1
     assert not list(tmp_path.rglob("*.tmp*")) and not list(tmp_path.rglob("*.log"))
     c = p.connect(p.DIRECT)
     try:

@@ -16,6 +16,7 @@ from activegrasp_env.objects import (
     OBJECT_SETS, PrimitiveObjectSet, ProceduralObjectSet, UnionObjectSet, get_object_set, load_object,
 )
 from activegrasp_env.objects.primitives import KINDS, MASS_RANGE, SHELL_DENSITY, SOLID_DENSITY, SHELL_KINDS, cache_key
+from activegrasp_env.objects.vhacd import count_obj_groups
 from activegrasp_env.world import World
 
 PIECES = {"box": 1, "cylinder": 1, "sphere": 1, "capsule": 1, "ellipsoid": 1, "bottle": 2, "tool": 2,
@@ -76,7 +77,7 @@ def test_meshes(prims):
         assert mesh.is_watertight and mesh.is_volume, n
         assert mesh.volume == pytest.approx(meta["volume"], rel=1e-3), n
         assert np.abs(mesh.center_mass).max() < 1e-4, n  # the link origin is the centre of mass
-        groups = sum(1 for line in (d / "collision.obj").open() if line.startswith("o "))
+        groups = count_obj_groups(d / "collision.obj")
         assert groups == meta["pieces"] == PIECES[meta["kind"]], n
         urdf = (d / "model.urdf").read_text()
         assert 'filename="visual.obj"' in urdf and 'filename="collision.obj"' in urdf

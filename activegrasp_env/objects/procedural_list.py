@@ -73,7 +73,8 @@ def mesh_vertices(urdf: Path) -> np.ndarray | None:
             fn = urdf.parent / mesh.get("filename")
             if fn.suffix.lower() != ".obj" or not fn.is_file():
                 return None
-            v = np.array([[float(x) for x in line.split()[1:4]] for line in fn.open() if line.startswith("v ")])
+            with fn.open() as f:
+                v = np.array([[float(x) for x in line.split()[1:4]] for line in f if line.startswith("v ")])
             scale = np.array([float(x) for x in mesh.get("scale", "1 1 1").split()])
             v = v * scale
         origin = col.find("origin")

@@ -104,9 +104,15 @@ def run_vhacd(src_obj: str, dst_obj: str, params: VhacdParams) -> int:
     if not tmp_out.is_file() or tmp_out.stat().st_size == 0:
         tmp_out.unlink(missing_ok=True)
         raise RuntimeError(f"pybullet.vhacd produced no output for {src_obj}")
-    hulls = sum(1 for line in tmp_out.open() if line.startswith("o "))
+    hulls = count_obj_groups(tmp_out)
     os.replace(tmp_out, dst)
     return hulls
+
+
+def count_obj_groups(obj_path: str | os.PathLike) -> int:
+    """Number of ``o`` groups (convex pieces) in an OBJ file; the file is closed before returning."""
+    with open(obj_path, encoding="utf-8", errors="replace") as f:
+        return sum(1 for line in f if line.startswith("o "))
 
 
 def _write_atomic(path: Path, text: str) -> None:
@@ -197,7 +203,7 @@ def build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> di
         with contextlib.suppress(ValueError, OSError):
             meta = json.loads(meta_path.read_text())
     if meta is None:
-        hulls = sum(1 for line in collision.open() if line.startswith("o "))
+        hulls = count_obj_groups(collision)
         meta = {"name": name, "hulls": hulls, "extents": _obj_extents(collision),
                 "vhacd": dataclasses.asdict(params), "source_sha256": sha256_file(src_obj)}
         _write_atomic(meta_path, json.dumps(meta, indent=1))

@@ -30,9 +30,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from activegrasp_assets import asset_path
+
 from .base import GraspPolicy
 
-MODELS_DIR = Path(__file__).resolve().parents[2] / "assets" / "models"
+MODELS_DIR = asset_path("models")
 """Where the shipped checkpoints live."""
 
 

@@ -13,6 +13,8 @@ from typing import Sequence
 import numpy as np
 import torch
 
+from activegrasp_assets import asset_path
+
 from activegrasp_env.point_sets import model_input_points
 from activegrasp_env.types import RGBDView
 
@@ -24,7 +26,7 @@ from .model import GraspEnergyModel
 from .network import NetworkConfig
 from .sampler import SamplerConfig, initial_grasps, langevin
 
-ASSETS = Path(__file__).resolve().parents[3] / "assets" / "models"
+ASSETS = asset_path("models")
 DEFAULT_CHECKPOINT = ASSETS / "ebm.pt"
 """The shipped checkpoint (see ``assets/models/MODEL_CARD.md``)."""
 
