@@ -17,7 +17,10 @@ BACKGROUND_RADIUS = 0.15
 
 
 def farthest_point_sampling(points: np.ndarray, k: int) -> np.ndarray:
-    """Indices of ``min(k, N)`` points by FPS, starting at the point nearest the centroid (ties: first).
+    """``min(k, N)`` distinct indices by FPS, starting at the point nearest the centroid (ties: first).
+
+    A picked point is never picked again, even when every point left coincides with a picked one (duplicate
+    points, e.g. Gaussians cloned by densification that never moved apart): then the first unpicked point is next.
 
     Compiled (numba); :func:`farthest_point_sampling_reference` is the plain-numpy statement of the same rule,
     and the two give identical indices (same float64 operations in the same order; tested).
@@ -36,6 +39,7 @@ def farthest_point_sampling_reference(points: np.ndarray, k: int) -> np.ndarray:
     for i in range(m):
         out[i] = cur
         dist = np.minimum(dist, ((pts - pts[cur]) ** 2).sum(1))
+        dist[out[: i + 1]] = -1.0  # picked: below every distance, so argmax returns an unpicked point
         cur = int(np.argmax(dist))
     return out
 
@@ -57,6 +61,7 @@ def _fps_kernel(pts, start, m):  # pragma: no cover - compiled
     cur = start
     for i in range(m):
         out[i] = cur
+        dist[cur] = -1.0  # picked: below every distance (0 for duplicates), so never the maximum again
         cx, cy, cz = pts[cur, 0], pts[cur, 1], pts[cur, 2]
         best, arg = -1.0, 0
         for j in range(n):

@@ -30,6 +30,8 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
+from .host import describe, record_bits_key
+
 OUTCOMES = ("success", "drop", "fail", "invalid")
 ECE_BINS = 15
 RELIABILITY_COLUMNS = 4
@@ -246,8 +248,9 @@ def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = Non
     reused = Counter(r["reused_from"]["protocol"] for r in records if r.get("reused_from"))
     if reused:
         lines += ["", "Records copied from identical trials of another protocol (`bench run --reuse`: same env settings, "
-                      "scene, target and seed; runs are deterministic): "
+                      "scene, target and seed; runs are deterministic on one host): "
                   + ", ".join(f"{n} from `{p}`" for p, n in sorted(reused.items())) + "."]
+    lines += ["", hosts_markdown(records).rstrip("\n")]
     if any_err:
         lines += ["", f"Error trials are left out of SR ({sum(r.error for r in rows)} in all; their tracebacks are in "
                       "the records; `activegrasp bench run ... --retry-errors` runs them again)."]
@@ -398,6 +401,21 @@ def merge_for_leaderboard(folders: Sequence[str | Path]) -> tuple[list[dict], di
     return latest(records), source
 
 
+def hosts_markdown(records: Sequence[dict]) -> str:
+    """Which hosts produced the records (one line per bit-compatibility key, with its records and methods)."""
+    groups: dict[str | None, list[dict]] = {}
+    for r in records:
+        groups.setdefault(record_bits_key(r), []).append(r)
+    items = sorted(groups.items(), key=lambda kv: -len(kv[1]))
+    lines = ["Hosts that produced these records (records are bitwise reproducible only on a host of the same key; "
+             "docs/benchmark.md, \"Across hosts\"):", ""]
+    for key, recs in items:
+        methods = sorted({r["method"] for r in recs})
+        lines.append(f"- {describe(recs[0].get('host_facts'))}: {len(recs)} record(s), "
+                     f"{'all methods' if len(items) == 1 else ', '.join(methods)}")
+    return "\n".join(lines) + "\n"
+
+
 def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str:
     rows = sorted(summarize(records), key=lambda s: (-(s.sr if math.isfinite(s.sr) else -1), s.method))
     head = records[0]
@@ -411,6 +429,7 @@ def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str
         done = f"{s.trials}" if s.protocol_trials in (None, s.trials) else f"{s.trials}/{s.protocol_trials}"
         lines.append(f"| {i} | {s.method} | {done} | {s.success} | {s.drop} | {s.fail} | {s.invalid} | {_pct(s.sr)} | "
                      f"{_pct(s.sr_low)} - {_pct(s.sr_high)} | {_num(s.ece)} | `{source[s.method]}` |")
+    lines += ["", hosts_markdown(records).rstrip("\n")]
     return "\n".join(lines) + "\n"
 
 

@@ -31,6 +31,7 @@ from typing import Any, Iterable, Iterator
 
 import numpy as np
 
+from .host import describe, host_facts, record_bits_key
 from .methods import Method, parse_methods
 from .protocol import Protocol, ProtocolError, Trial, load_protocol, protocol_hash, trial_hashes, trial_list
 
@@ -95,6 +96,8 @@ class TrialWorker:
 
             self._old_threads = torch.get_num_threads()
             torch.set_num_threads(int(threads))
+        self.host = host_facts()
+        """The facts of the host that runs the trials (:mod:`benchmarks.host`), copied into every record."""
 
     def _env(self, method: Method):
         import gymnasium as gym
@@ -144,7 +147,7 @@ class TrialWorker:
             "outcome": None, "reason": "", "executed_index": -1, "p_success": None,
             "views": [], "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None,
             "camera_path_length": 0.0, "sim_time": 0.0, "lift_height": 0.0,
-            "version": self.version, "renderer": p.renderer,
+            "version": self.version, "renderer": p.renderer, "host_facts": self.host,
             "error_stage": None, "traceback": None,
         }
         timings: dict[str, Any] = {"setup": 0.0, "reset": None, "select": [], "view_step": [],
@@ -534,7 +537,7 @@ def reusable_records(sources: Iterable[str | os.PathLike], version: str) -> dict
 def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | os.PathLike, workers: int = 1,
         backend: str = "process", address: str | None = None, threads: int | None = 1, progress: bool = True,
         retry_errors: bool = False, limit: int | None = None,
-        reuse: Iterable[str | os.PathLike] | None = None) -> RunSummary:
+        reuse: Iterable[str | os.PathLike] | None = None, reuse_across_hosts: bool = False) -> RunSummary:
     """Run every (method, trial) of ``protocol`` not yet in ``<out>/<protocol>.jsonl``; returns a summary.
 
     ``workers``: processes (or Ray actors); 0 runs in this process (process backend only). ``threads``: torch
@@ -543,7 +546,10 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
     in this sitting. ``reuse``: other results files or folders; a missing (method, trial) whose trial another
     protocol shares (same env settings, scene file, target and seed: :func:`~benchmarks.protocol.trial_hashes`)
     and which was recorded there by this package version is copied from there instead of run, marked
-    ``reused_from`` (runs are deterministic, so running it again would give the same record up to wall times).
+    ``reused_from`` (runs are deterministic on one host, so running it again there would give the same record up
+    to wall times). Only records of a bit-compatible host (same :func:`benchmarks.host.bits_key`) are copied;
+    ``reuse_across_hosts`` copies the others too (their ``host_facts`` say where they came from). Resuming a
+    results file written on another host is allowed (every record keeps its own host facts) and warned about.
     """
     if backend not in BACKENDS:
         raise RunError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -558,6 +564,14 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
     fingerprints = trial_hashes(proto, trials)
     version = package_version()
     donors = reusable_records(reuse, version) if reuse else {}
+    here = host_facts_for(threads)
+    if donors and not reuse_across_hosts:
+        kept = {k: r for k, r in donors.items() if record_bits_key(r) == here["bits_key"]}
+        if len(kept) < len(donors):
+            print(f"--reuse: {len(donors) - len(kept)} of {len(donors)} reusable records come from another host "
+                  f"or an unrecorded one, not bit-compatible with this one ({describe(here)}); their trials run "
+                  "here instead (--reuse-across-hosts copies them anyway)", file=sys.stderr)
+        donors = kept
     path = Path(out) / f"{proto.name}.jsonl"
     t0 = time.perf_counter()
     with ResultsFile(path) as results:
@@ -571,6 +585,7 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                     f"{r.get('version')}); this run is {proto.name!r} (hash {digest}, version {version}). Results of "
                     "different protocol contents or package versions are never mixed: use another --out")
         latest = latest_records(results.records)
+        _warn_other_hosts(path, latest.values(), here)
         done = {k for k, r in latest.items() if not (retry_errors and r.get("outcome") == "error")}
         units = [(m, t) for t in trials for m in specs if (m.name, t.index) not in done]
         skipped = len(trials) * len(specs) - len(units)
@@ -593,6 +608,7 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         if limit is not None:
             units = units[: max(0, limit)]
         base = {"protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials), "version": version,
+                "host_facts": here,
                 "renderer": proto.renderer, "view_budget": None, "executed_index": -1, "p_success": None, "views": [],
                 "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None, "camera_path_length": 0.0,
                 "sim_time": 0.0, "lift_height": 0.0}
@@ -617,7 +633,7 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
 
         def entry(interrupted: bool) -> dict:
             return _run_entry(proto.name, method_names, ran, skipped, time.perf_counter() - t0, n_used, backend,
-                              threads, reused, interrupted)
+                              threads, reused, interrupted, here)
 
         try:
             sitting.beat(entry(True))
@@ -638,8 +654,36 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             # Logged also when the sitting is interrupted (Ctrl-C), so its trials keep their wall time; a sitting
             # killed outright is logged by the next one from its heartbeat (``_Sitting``).
             sitting.log(_run_entry(proto.name, method_names, ran, skipped, wall, n_used, backend, threads, reused,
-                                   interrupted=not finished))
+                                   interrupted=not finished, host=here))
     return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend, reused)
+
+
+def host_facts_for(threads: int | None) -> dict:
+    """This host's facts as a worker with ``threads`` torch threads will record them (the parent may run with
+    another thread count)."""
+    import torch
+
+    old = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(int(threads))
+    try:
+        return host_facts()
+    finally:
+        torch.set_num_threads(old)
+
+
+def _warn_other_hosts(path: Path, records: Iterable[dict], here: dict) -> None:
+    """Resuming on another host mixes hosts in one table: allowed (each record keeps its facts), but said."""
+    other: dict[str | None, int] = {}
+    for r in records:
+        key = record_bits_key(r)
+        if key != here["bits_key"]:
+            other[key] = other.get(key, 0) + 1
+    if other:
+        n = sum(other.values())
+        print(f"{path}: {n} record(s) already there come from {len(other)} other or unrecorded host(s), not "
+              f"bit-compatible with this one ({describe(here)}); the new trials run here and the table will mix "
+              "hosts (the report lists them)", file=sys.stderr)
 
 
 def _read_all(path: Path) -> list[dict]:
@@ -647,13 +691,13 @@ def _read_all(path: Path) -> list[dict]:
 
 
 def _run_entry(protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
-               threads, reused: int = 0, interrupted: bool = False) -> dict:
+               threads, reused: int = 0, interrupted: bool = False, host: dict | None = None) -> dict:
     """A sitting's line of ``<out>/<protocol>.runs.jsonl``: how long it took, on which machine."""
     entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "reused": reused,
              "wall_s": round(wall, 2),
              "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
              "backend": backend, "threads": threads, "host": platform.node(), "cpus": os.cpu_count(),
-             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version()}
+             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version(), "host_facts": host}
     if interrupted:
         entry["interrupted"] = True
     return entry
@@ -741,7 +785,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse", nargs="+", default=None, metavar="RESULTS",
                     help="results files or folders of other protocols: trials they share with this one (same env "
                          "settings, scene, target and seed), recorded by this package version, are copied instead of "
-                         "run, e.g. --reuse results/paper100 for paper400's first repetition")
+                         "run, e.g. --reuse results/paper100 for paper400's first repetition; only records made on a "
+                         "bit-compatible host are copied")
+    ap.add_argument("--reuse-across-hosts", action="store_true",
+                    help="with --reuse: copy records made on other hosts too (they keep their host facts)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-table", action="store_true", help="do not print the table at the end")
     a = ap.parse_args(argv)
@@ -751,7 +798,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
                       threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
-                      reuse=a.reuse)
+                      reuse=a.reuse, reuse_across_hosts=a.reuse_across_hosts)
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2

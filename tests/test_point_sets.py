@@ -19,6 +19,20 @@ def test_fps_kernel_equals_the_numpy_reference(n, k):
     np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("fps", [farthest_point_sampling, farthest_point_sampling_reference])
+def test_fps_never_repeats_an_index_among_duplicate_points(fps):
+    # 8 distinct points, each present 4 times: asking for all 32 must return 32 distinct indices (the old rule
+    # re-picked index 0 once only duplicates were left, so a map with cloned Gaussians lost points)
+    base = np.random.default_rng(0).normal(size=(8, 3))
+    pts = np.repeat(base, 4, axis=0)
+    idx = fps(pts, 32)
+    assert len(set(idx.tolist())) == 32
+    # the first 8 picks are one copy of each distinct point: duplicates only come once every position is taken
+    assert len({tuple(p) for p in pts[idx[:8]]}) == 8
+    # and a partial pick (8 positions, then 12 duplicates) is distinct too
+    assert len(set(fps(pts, 20).tolist())) == 20
+
+
 def test_fps_kernel_on_a_rendered_cloud():
     from activegrasp_env.world import World
 

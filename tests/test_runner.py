@@ -22,7 +22,8 @@ from benchmarks import report as rp
 from benchmarks.methods import MethodError, parse_method, parse_methods
 from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, parse_protocol, protocol_hash, trial_hashes,
                                  trial_list, trial_seed)
-from benchmarks.runner import WALL_KEYS, ResultsFile, RunError, jsonable, run
+from benchmarks.host import bits_key, record_bits_key
+from benchmarks.runner import WALL_KEYS, ResultsFile, RunError, host_facts_for, jsonable, run
 from policies.grasping.base import GraspPolicy
 from policies.views.random import RandomViewSelector
 
@@ -328,6 +329,42 @@ def test_reuse_copies_shared_trials_of_another_protocol(quick_run, tmp_path):
     assert {k: v for k, v in f.items() if k not in ignore} == {k: v for k, v in s.records[0].items() if k not in ignore}
     with pytest.raises(RunError, match="no such results file or folder"):
         run(proto, ["random+antipodal"], tmp_path / "res", progress=False, reuse=[tmp_path / "nowhere"])
+
+
+def test_records_say_where_they_came_from_and_reuse_keeps_to_one_host(quick_run, tmp_path, capsys):
+    """Every record carries its host facts; --reuse copies only records of a bit-compatible host (unless told
+    otherwise), a resume on another host is warned about, and the report lists the hosts."""
+    here = host_facts_for(1)  # this host, as a worker with one torch thread records it
+    for r in quick_run.records:
+        assert r["host_facts"]["bits_key"] == record_bits_key(r)
+        assert {k: v for k, v in r["host_facts"].items() if k != "torch_threads"} == \
+               {k: v for k, v in here.items() if k != "torch_threads"}
+        assert r["host_facts"]["torch_threads"] == 1  # the runner's default: one torch thread per worker
+    log = json.loads((quick_run.path.parent / "quick.runs.jsonl").read_text().splitlines()[0])
+    assert log["host_facts"]["bits_key"] == quick_run.records[0]["host_facts"]["bits_key"]
+    # a donor file "from another host": the same records with other host facts
+    other = {**quick_run.records[0]["host_facts"], "cpu_vendor": "OtherVendor", "aten_capability": "DEFAULT"}
+    other["bits_key"] = bits_key(other)
+    donor = tmp_path / "donor" / "quick.jsonl"
+    donor.parent.mkdir()
+    donor.write_text("".join(json.dumps({**r, "host_facts": other}) + "\n" for r in quick_run.records))
+    text = _protocol_file(tmp_path, "quick2", [0, 1, 2, 3]).read_text().replace("per_target = 1", "per_target = 2")
+    proto = tmp_path / "quick2.toml"
+    proto.write_text(text + "".join(f"{k} = {json.dumps(v)}\n" for k, v in load_protocol("quick").to_dict()["env"].items()))
+    capsys.readouterr()
+    s = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[donor])
+    assert s.reused == 0 and "4 of 4 reusable records come from another host" in capsys.readouterr().err
+    s = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[donor],
+            reuse_across_hosts=True)
+    assert s.reused == 4 and all(r["host_facts"] == other for r in s.records)
+    # resuming that file here: warned, and the new record keeps this host's facts
+    s = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=1)
+    err = capsys.readouterr().err
+    assert "4 record(s) already there come from 1 other or unrecorded host(s)" in err, err
+    assert s.ran == 1 and s.records[-1]["host_facts"]["bits_key"] == here["bits_key"] != other["bits_key"]
+    md = rp.markdown_report(s.records)
+    assert f"[{other['bits_key']}]" in md and f"[{here['bits_key']}]" in md and "OtherVendor" in md
+    assert "unrecorded host" in rp.markdown_report([{k: v for k, v in r.items() if k != "host_facts"} for r in s.records])
 
 
 def test_kill_minus_9_and_resume(tmp_path):
