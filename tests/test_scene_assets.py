@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from activegrasp_env.objects import get_object_set
@@ -35,13 +36,30 @@ def test_a_shipped_procedural_scene_loads_into_a_world():
         assert len(w.body_ids) == len(scene.objects)
 
 
-def test_regenerating_a_shipped_scene_from_its_seed_is_bitwise_identical():
-    """Scene generation is reproducible: seed 0 today gives exactly the committed file."""
+def _assert_regenerates(shipped: Scene) -> None:
+    """Regenerating ``shipped`` from its seed: bitwise the same twice on this host, and the committed file up to
+    the physics' host bits. The objects, scales and drop order come from numpy's seeded generator (the same on
+    every host); the settled poses come from an 8 s drop through libm's exp/sin/atan2, whose FMA and non-FMA
+    variants differ in the last bit, and a chaotic settle can roll one object elsewhere. Measured on scenes
+    0000-0009 with glibc's non-FMA maths forced (GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F) against
+    the committed files: every file differs in its bits, the median object moved 0.0001-0.22 mm, the farthest
+    up to 59 mm. So: the same objects in the same order, and a median displacement under 2 mm (9x the worst)."""
     from activegrasp_env.world import World
 
-    shipped = Scene.load(SCENES / "procedural" / "0000.json")
     with World() as w:
-        assert w.generate_scene(shipped.seed).to_dict() == shipped.to_dict()
+        a = w.generate_scene(shipped.seed).to_dict()
+        b = w.generate_scene(shipped.seed).to_dict()
+    assert a == b  # deterministic on one host, bit for bit
+    ref = shipped.to_dict()
+    assert [(o["name"], o["scale"]) for o in a["objects"]] == [(o["name"], o["scale"]) for o in ref["objects"]]
+    assert (a["seed"], a["target"], a["object_set"]) == (ref["seed"], ref["target"], ref["object_set"])
+    moved = np.linalg.norm(np.array([o["position"] for o in a["objects"]])
+                           - np.array([o["position"] for o in ref["objects"]]), axis=1)
+    assert np.median(moved) < 2e-3, moved
+
+
+def test_regenerating_a_shipped_scene_from_its_seed_gives_the_committed_file():
+    _assert_regenerates(Scene.load(SCENES / "procedural" / "0000.json"))
 
 
 # -- the scene pools that seeded env resets draw from ------------------------------------------------------------
@@ -74,14 +92,11 @@ def test_scene_pools_are_small():
     assert total < 2_000_000, f"the shipped scene pools take {total} bytes"
 
 
-def test_regenerating_a_pool_scene_from_its_seed_is_bitwise_identical():
+def test_regenerating_a_pool_scene_from_its_seed_gives_the_committed_scene():
     from activegrasp_env.scene import ScenePool
-    from activegrasp_env.world import World
 
     pool = ScenePool.load(POOL / "procedural")
-    shipped = pool.scene(len(pool) - 1)
-    with World() as w:
-        assert w.generate_scene(shipped.seed).to_dict() == shipped.to_dict()
+    _assert_regenerates(pool.scene(len(pool) - 1))
 
 
 def test_scene_pool_errors_are_clear(tmp_path):

@@ -7,6 +7,7 @@ test venv through a path file, so the test takes a minute rather than a full dep
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -26,8 +27,12 @@ def _sh(cmd: list[str], cwd: Path, env: dict | None = None, timeout: int = 600) 
 
 @pytest.mark.slow
 def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
+    # a copy of the source tree, so the build leaves nothing in the checkout (setuptools builds in build/)
+    src = tmp_path / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "out", "results", "build", "data", "runs",
+                                                               "*.egg-info", "__pycache__", ".pytest_cache", ".cache"))
     wheels = tmp_path / "wheels"
-    _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(ROOT)],
+    _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(src)],
         cwd=tmp_path)
     (whl,) = wheels.glob("activegrasp-*.whl")
     names = zipfile.ZipFile(whl).namelist()

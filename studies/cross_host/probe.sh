@@ -6,7 +6,7 @@ cd "$(dirname "$0")/../.."
 N="${1:-20}"
 export ACTIVEGRASP_YCB_DIR="${ACTIVEGRASP_YCB_DIR:-$(cd .. && pwd)/shared/ycb}"
 source studies/cross_host/settings.sh
-for name in native avx2 generic; do
+for name in native avx2 generic nofma; do
   out="out/cross_host/$name/probe.jsonl"
   mkdir -p "$(dirname "$out")"
   if [ -f "$out" ] && [ "$(wc -l < "$out")" -ge "$N" ]; then echo "== $name: done"; continue; fi

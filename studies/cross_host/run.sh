@@ -7,11 +7,7 @@ cd "$(dirname "$0")/../.."
 N="${1:-20}"
 PY=.venv/bin/python
 export ACTIVEGRASP_YCB_DIR="${ACTIVEGRASP_YCB_DIR:-$(cd .. && pwd)/shared/ycb}"
-declare -A SETTINGS=(
-  [native]=""
-  [avx2]="ATEN_CPU_CAPABILITY=avx2 MKL_ENABLE_INSTRUCTIONS=AVX2 NUMBA_CPU_NAME=haswell OPENBLAS_CORETYPE=Haswell"
-  [generic]="ATEN_CPU_CAPABILITY=default MKL_ENABLE_INSTRUCTIONS=SSE4_2 NUMBA_CPU_NAME=generic OPENBLAS_CORETYPE=Nehalem"
-)
+source studies/cross_host/settings.sh
 for name in native avx2 generic; do
   for method in random+antipodal random+ebm-centred; do
     echo "== $name $method $(date -u +%T)"

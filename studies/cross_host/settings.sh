@@ -7,3 +7,5 @@ declare -A SETTINGS=(
   [avx2]="ATEN_CPU_CAPABILITY=avx2 MKL_ENABLE_INSTRUCTIONS=AVX2 NUMBA_CPU_NAME=haswell OPENBLAS_CORETYPE=Haswell"
   [generic]="ATEN_CPU_CAPABILITY=default MKL_ENABLE_INSTRUCTIONS=SSE4_2 NUMBA_CPU_NAME=generic OPENBLAS_CORETYPE=Nehalem"
 )
+# nofma: generic, and glibc's maths (exp, sin, atan2 ...) in its variants for CPUs without FMA and AVX2
+SETTINGS[nofma]="${SETTINGS[generic]} GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA,-AVX512F"

@@ -31,6 +31,8 @@ class Agreement:
     """Whether both pick the same best view."""
     top5: int
     """How many of the reference's 5 best views are among the test's 5 best."""
+    best_ratio: float = 1.0
+    """The reference's score of the test's best view over the reference's best score (1: the same view or a tie)."""
 
     def faithful(self, min_spearman: float = 0.95) -> bool:
         """The acceptance rule: Spearman >= ``min_spearman`` and the same best view."""
@@ -44,7 +46,9 @@ def agreement(scores: np.ndarray, reference: np.ndarray) -> Agreement:
     s, r = np.asarray(scores, dtype=np.float64), np.asarray(reference, dtype=np.float64)
     rho = float(spearmanr(s, r).correlation)
     top5 = len(set(np.argsort(-s, kind="stable")[:5].tolist()) & set(np.argsort(-r, kind="stable")[:5].tolist()))
-    return Agreement(rho, bool(np.argmax(s) == np.argmax(r)), top5)
+    best = float(np.max(r))
+    ratio = float(r[int(np.argmax(s))] / best) if best > 0 else 1.0
+    return Agreement(rho, bool(np.argmax(s) == np.argmax(r)), top5, ratio)
 
 
 def scores(
