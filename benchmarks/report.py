@@ -455,8 +455,13 @@ def sittings_markdown(runs: Sequence[dict]) -> str:
     for r in runs:
         note = " (killed; to its last trial)" if r.get("recovered") else " (interrupted)" if r.get("interrupted") else ""
         lines.append(f"| {', '.join(r['methods'])}{note} | {r['ran']} | {r['wall_s'] / 60:.1f} min | {r['workers']} | "
-                     f"{r['trials_per_hour']:.0f} | {r.get('host', '?')}, {r.get('cpus', '?')} | {r.get('finished_at', '?')} |")
+                     f"{r['trials_per_hour']:.0f} | {r.get('host', '?')}, {r.get('cpus', '?')}{_host_key(r)} | {r.get('finished_at', '?')} |")
     return "\n".join(lines) + "\n"
+
+
+def _host_key(run: dict) -> str:
+    facts = run.get("host_facts")
+    return f" ({facts.get('cpu_model')}, `{facts.get('bits_key')}`)" if isinstance(facts, dict) else ""
 
 
 README_MARK = "<!-- bench-report:{} -->", "<!-- /bench-report:{} -->"

@@ -533,10 +533,10 @@ def test_report_numbers_by_hand(tmp_path):
     assert "| A | B | 5 | 2 | 0 | 1 | 0.5 |" in md
     import csv
 
-    rows = list(csv.DictReader(open(out / "hand.csv")))
+    rows = list(csv.DictReader((out / "hand.csv").read_text().splitlines()))
     assert [r["method"] for r in rows] == ["A", "B"] and float(rows[0]["sr"]) == pytest.approx(0.6)
     assert float(rows[0]["ece"]) == pytest.approx(0.6) and rows[1]["ece"] == ""
-    pairs = list(csv.DictReader(open(out / "hand_pairs.csv")))
+    pairs = list(csv.DictReader((out / "hand_pairs.csv").read_text().splitlines()))
     assert float(pairs[0]["p_value"]) == pytest.approx(0.5)
     assert {"hand_sr.png", "hand_reliability.png", "hand_times.png"} <= {f.name for f in out.iterdir()}
 

@@ -29,8 +29,9 @@ def _sh(cmd: list[str], cwd: Path, env: dict | None = None, timeout: int = 600) 
 def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     # a copy of the source tree, so the build leaves nothing in the checkout (setuptools builds in build/)
     src = tmp_path / "src"
-    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(".git", ".venv", "out", "results", "build", "data", "runs",
-                                                               "*.egg-info", "__pycache__", ".pytest_cache", ".cache"))
+    top = {".git", ".venv", "out", "results", "build", "data", "runs", ".pytest_cache", ".cache"}  # at the root only
+    anywhere = shutil.ignore_patterns("*.egg-info", "__pycache__")
+    shutil.copytree(ROOT, src, ignore=lambda d, names: set(anywhere(d, names)) | (top & set(names) if Path(d) == ROOT else set()))
     wheels = tmp_path / "wheels"
     _sh([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels), str(src)],
         cwd=tmp_path)

@@ -13,10 +13,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
-SETTINGS = ("native", "avx2", "generic")
+SETTINGS = ("native", "avx2", "generic", "nofma")
 METHODS = ("random+antipodal", "random+ebm-centred")
 IGNORE = {"timings", "wall_s", "host_facts", "trial_hash", "reused_from"}
-STAGES = ("physics_poses", "arm_q", "images", "reachable", "input_points", "ebm_grasps", "fisher_scores")
+STAGES = ("scene_poses", "physics_2s", "arm_q", "images", "reachable", "input_points", "ebm_grasps", "fisher_scores")
 
 
 def _records(path: Path) -> dict[tuple[str, int], dict]:
@@ -75,6 +75,14 @@ def main() -> int:
     sources = {k: v for k, v in sources.items() if v}
     print("Benchmark records, trial by trial:\n")
     print("\n".join(record_table(sources)))
+    print("\nSuccesses on the paired trials (first 20 of paper100):\n")
+    print("| method | " + " | ".join(sources) + " |\n|---|" + "---|" * len(sources))
+    for m in METHODS:
+        cells = []
+        for recs in sources.values():
+            rs = [r for (mm, t), r in recs.items() if mm == m and t < 20]
+            cells.append(f"{sum(r['outcome'] == 'success' for r in rs)} / {len(rs)}")
+        print(f"| {m} | " + " | ".join(cells) + " |")
     probes = {}
     for s in SETTINGS:
         f = ROOT / f"out/cross_host/{s}/probe.jsonl"

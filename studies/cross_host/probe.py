@@ -1,6 +1,7 @@
 """Stage-by-stage bit fingerprints of the pipeline on paper100 trials, to tell which stages are bitwise portable.
 
-For each trial: the scene after load and settling (object poses: physics), the joint configuration the arm
+For each trial: the scene as loaded (object poses), 2 s of simulation from there with the arm still (the
+physics alone), the joint configuration the arm
 reached for the initial views (IK: torch), the images of those views (renderer), the reachable-candidate mask
 (IK), the grasp model's input points (numpy + numba FPS), the EBM's Langevin samples and p_S (torch), and the
 FisherRF scores of the candidates (the Gaussian map and its Fisher: torch). Prints one JSON line per trial of
@@ -14,6 +15,7 @@ import argparse
 import hashlib
 import json
 import sys
+import time
 
 import numpy as np
 import torch
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
         views = views_from_observation(obs)
         row = {"trial": trial.index, "scene": trial.scene, "bits_key": facts["bits_key"], "aten": facts["aten_capability"],
                "numba": facts["numba_cpu"]}
-        row["physics_poses"] = digest(*[p for _, p in world.object_poses()])
+        row["scene_poses"] = digest(*[p for _, p in world.object_poses()])
         row["arm_q"] = digest(world.arm.q())
         row["images"] = digest(*[np.asarray(v.depth) for v in views], *[np.asarray(v.rgb) for v in views])
         row["reachable"] = digest(np.asarray(obs["candidate_mask"], bool))
@@ -64,13 +66,21 @@ def main(argv=None) -> int:
         tgt = np.concatenate([v.points_world(np.asarray(v.target_mask, bool)) for v in views])
         bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
         row["input_points"] = digest(model_input_points(tgt, bg))
+        t = time.perf_counter()
         grasps, p = policy.predict(views, max_grasps=16, seed=trial.seed)
+        t_grasps = time.perf_counter() - t
         row["ebm_grasps"] = digest(grasps)
         row["ebm_p_top"] = float(p[0]) if np.isfinite(p[0]) else None
         fisher.reset(trial.seed)
+        t = time.perf_counter()
         scores = np.asarray(fisher.score(obs), dtype=np.float64)
+        t_fisher = time.perf_counter() - t
         row["fisher_scores"] = digest(scores)
         row["fisher_best"] = int(np.nanargmax(np.where(np.asarray(obs["candidate_mask"], bool), scores, -np.inf)))
+        t = time.perf_counter()
+        world.step(480)  # 2 s of simulation with the arm still: the physics alone (objects, contacts, solver)
+        row["physics_2s"] = digest(*[p for _, p in world.object_poses()])
+        row["seconds"] = {"grasps": round(t_grasps, 3), "fisher": round(t_fisher, 3), "physics_2s": round(time.perf_counter() - t, 3)}
         print(json.dumps(row), flush=True)
     env.close()
     return 0
