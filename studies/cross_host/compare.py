@@ -71,7 +71,7 @@ def probe_table(probes: dict[str, dict[int, dict]]) -> list[str]:
 def main() -> int:
     sources = {"committed": _records(ROOT / "results/paper100/paper100.jsonl")}
     for s in SETTINGS:
-        sources[s] = _records(ROOT / f"out/cross_host/{s}/paper100.jsonl")
+        sources[s] = _records(ROOT / f"studies/cross_host/records/{s}/paper100.jsonl")
     sources = {k: v for k, v in sources.items() if v}
     print("Benchmark records, trial by trial:\n")
     print("\n".join(record_table(sources)))
@@ -85,7 +85,7 @@ def main() -> int:
         print(f"| {m} | " + " | ".join(cells) + " |")
     probes = {}
     for s in SETTINGS:
-        f = ROOT / f"out/cross_host/{s}/probe.jsonl"
+        f = ROOT / f"studies/cross_host/records/{s}/probe.jsonl"
         if f.is_file():
             probes[s] = {json.loads(x)["trial"]: json.loads(x) for x in f.read_text().splitlines() if x.strip()}
     if "native" in probes and len(probes) > 1:

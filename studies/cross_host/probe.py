@@ -7,7 +7,7 @@ reached for the initial views (IK: torch), the images of those views (renderer),
 FisherRF scores of the candidates (the Gaussian map and its Fisher: torch). Prints one JSON line per trial of
 sha256 prefixes; run it under several instruction-set settings (run.sh does) and compare (compare.py).
 
-    .venv/bin/python studies/cross_host/probe.py --trials 5 > out/cross_host/native/probe.jsonl
+    .venv/bin/python studies/cross_host/probe.py --trials 5 > studies/cross_host/records/native/probe.jsonl
 """
 from __future__ import annotations
 
