@@ -14,16 +14,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from .actions import GRASP, VIEW, action_space, as_integer, parse_action
 from .env_config import EnvConfig
 from .observation import observation_space, workspace_bounds
 from .protocol import candidate_view_poses, initial_view_poses
 from .scene import Scene, ScenePool, shipped_pool_dir
-from .types import Outcome, RGBDView, grasp_array
+from .types import Outcome, RGBDView
 
-VIEW, GRASP = 0, 1
+RESET_OPTIONS = ("scene", "target")
 MAX_EPISODE_STEPS = 129
 """``max_episode_steps`` of the registered ids: room for a view budget of up to 128 (the default number of
 candidates) plus the grasp. The env ends every episode by itself within ``view_budget + 1`` steps, so the
@@ -77,14 +77,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
             self.num_slots, h, w, num_candidates, self.view_budget, self.world_config.camera.far,
             workspace=self.workspace, candidate_radius=self.protocol.radius_range[1],
         )
-        grasp_low = np.array([-1.0, -1.0, -0.1, -1.0, -1.0, -1.0, -1.0, 0.0])
-        grasp_high = np.array([1.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.08])
-        self.action_space = spaces.OneOf(
-            (
-                spaces.Discrete(num_candidates),
-                spaces.Box(np.tile(grasp_low, (self.max_grasps, 1)), np.tile(grasp_high, (self.max_grasps, 1)), dtype=np.float64),
-            )
-        )
+        self.action_space = action_space(num_candidates, self.max_grasps)
+        """``OneOf((Discrete(K), GraspRows(max_grasps)))``: see :mod:`activegrasp_env.actions`."""
         self._obs: dict | None = None
         self._done = True
         self._needs_reset = True
@@ -93,14 +87,18 @@ class ActiveGraspEnv(gym.Env, EzPickle):
 
     def _open_pool(self, scene_source: str, scene_pool) -> ScenePool | None:
         """The pool for ``scene_source`` ("pool": must fit; "auto": if it fits; "generate": none)."""
+        given = scene_pool is not None  # a pool the user named must be usable: only the shipped one may be absent
         if scene_source == "generate":
+            if given:
+                raise ValueError(f"scene_pool={str(scene_pool)!r} is given but scene_source='generate' never uses it; "
+                                 "use scene_source='pool' (or 'auto'), or leave scene_pool out")
             return None
-        root = Path(scene_pool) if scene_pool is not None else shipped_pool_dir(self.world_config.object_set)
+        root = Path(scene_pool) if given else shipped_pool_dir(self.world_config.object_set)
         try:
             pool = ScenePool.load(root)
         except (FileNotFoundError, ValueError) as e:
-            if scene_source == "pool":
-                raise ValueError(f"scene_source='pool' but the scene pool cannot be used: {e}") from e
+            if scene_source == "pool" or given:
+                raise ValueError(f"scene_source={scene_source!r}: the scene pool {str(root)!r} cannot be used: {e}") from e
             return None
         n = self.world_config.scene.num_objects
         why = ""
@@ -109,8 +107,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         elif pool.num_objects is not None and pool.num_objects != n:
             why = f"its scenes have num_objects={pool.num_objects}, the env asks for {n} (use scene_source='generate')"
         if why:
-            if scene_source == "pool":
-                raise ValueError(f"scene_source='pool' but the scene pool {root} does not fit: {why}")
+            if scene_source == "pool" or given:
+                raise ValueError(f"scene_source={scene_source!r}: the scene pool {str(root)!r} does not fit the env: {why}")
             return None
         return pool
 
@@ -129,7 +127,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         if self.scene_pool is not None and not self._pool_checked:
             missing = sorted(self.scene_pool.object_names - set(self.world.objects.names()))
             if missing:
-                if self.scene_source == "pool":
+                if self.scene_source == "pool" or self.config.scene_pool is not None:
                     raise ValueError(f"scene_source='pool' but the object set lacks objects the pool uses: {missing[:5]}"
                                      + (" ..." if len(missing) > 5 else ""))
                 self.scene_pool = None  # "auto": fall back to generating scenes
@@ -138,30 +136,44 @@ class ActiveGraspEnv(gym.Env, EzPickle):
 
     # -- gymnasium API ---------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        """Start a trial: build a scene, take the initial views, offer the candidate views."""
-        super().reset(seed=seed)
+        """Start a trial: build a scene, take the initial views, offer the candidate views.
+
+        The options are checked before anything moves; if the reset raises anyway (a scene that cannot be
+        loaded, a target name a generated scene lacks), the env refuses to step until a reset succeeds.
+        """
+        self._needs_reset = True  # until this reset has finished: a failed reset leaves no episode to step in
+        self._done = True
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}; allowed keys: "
+                             f"{list(RESET_OPTIONS)}")
         options = dict(options or {})
-        unknown = set(options) - {"scene", "target"}
+        unknown = set(options) - set(RESET_OPTIONS)
         if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; allowed: 'scene' (Scene or path), 'target' (index or name)")
+            raise ValueError(f"unknown reset option(s) {sorted(map(str, unknown))}; allowed: 'scene' (Scene, scene "
+                             "dict or path of a scene JSON file), 'target' (object index or name)")
+        scene = self._scene_option(options["scene"]) if options.get("scene") is not None else None
+        if "scene" in options and options["scene"] is None:
+            raise ValueError("reset option 'scene' is None: pass a Scene, a scene dict or a path, or leave it out")
+        target = self._target_option(options["target"], scene) if "target" in options else None
+        super().reset(seed=seed)
         t0 = time.perf_counter()
         world = self.world
-        scene = options.get("scene")
         pool_index = -1
         if scene is not None:
-            scene = scene if isinstance(scene, Scene) else Scene.from_dict(scene) if isinstance(scene, dict) else Scene.load(Path(scene))
             world.load_scene(scene)
             source = "option"
         elif self._usable_pool() is not None:
             pool_index = int(self.np_random.integers(len(self.scene_pool)))
             scene = self.scene_pool.scene(pool_index)
+            if target is not None:
+                self._target_option(target, scene)  # before loading: a name the pool's scene lacks moves nothing
             world.load_scene(scene)
             source = "pool"
         else:
             scene = world.generate_scene(int(self.np_random.integers(2**31 - 1)))
             source = "generate"
-        if "target" in options:
-            scene = scene.with_target(self._target_index(scene, options["target"]))
+        if target is not None:
+            scene = scene.with_target(self._target_option(target, scene))
             world.scene = scene
         t_scene = time.perf_counter()
 
@@ -220,7 +232,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
     def step(self, action):
         """A view action (candidate index) or a grasp action (ranked (N, 8) grasp rows)."""
         if self._needs_reset:
-            raise RuntimeError("call reset() before step()")
+            raise RuntimeError("no episode to step in (not reset yet, closed, or the last reset failed): call reset() before step()")
         if self._done:
             raise RuntimeError(
                 "the episode has terminated (a grasp was executed, or a view was asked for with no view left): "
@@ -342,53 +354,48 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         return r if r else "already visited"
 
     def _parse_action(self, action) -> tuple[int, Any]:
-        k = self.protocol.num_candidates
-        if isinstance(action, tuple) and len(action) == 2:
-            kind, value = action
-            if int(kind) == VIEW:
-                return VIEW, self._check_view_index(value)
-            if int(kind) == GRASP:
-                return GRASP, self._check_grasps(value)
-            raise ValueError(f"action kind must be 0 (view) or 1 (grasp), got {kind!r}")
-        if isinstance(action, (int, np.integer)) and not isinstance(action, (bool, np.bool_)):
-            return VIEW, self._check_view_index(action)
-        if isinstance(action, np.ndarray) and action.ndim == 0 and np.issubdtype(action.dtype, np.integer):
-            return VIEW, self._check_view_index(int(action))
-        if isinstance(action, (np.ndarray, list)):
-            return GRASP, self._check_grasps(action)
-        raise ValueError(
-            f"unsupported action {action!r}: use (0, view_index) with view_index in [0, {k - 1}], "
-            f"or (1, grasps) with grasps an (N, 8) array [x, y, z, qx, qy, qz, qw, width]"
-        )
+        return parse_action(action, self.protocol.num_candidates, self.max_grasps)
 
-    def _check_view_index(self, value) -> int:
-        k = self.protocol.num_candidates
-        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
-            if isinstance(value, np.ndarray) and value.ndim == 0 and np.issubdtype(value.dtype, np.integer):
-                value = int(value)
-            else:
-                raise ValueError(f"view index must be an integer in [0, {k - 1}], got {value!r} ({type(value).__name__})")
-        if not 0 <= int(value) < k:
-            raise ValueError(f"view index {int(value)} out of range: valid indices are [0, {k - 1}]")
-        return int(value)
+    def _scene_option(self, scene) -> Scene:
+        """The ``scene`` reset option as a Scene of this env's object set, or a ValueError naming what it was."""
+        if isinstance(scene, Scene):
+            out = scene
+        elif isinstance(scene, (dict, str, Path)):
+            if isinstance(scene, (str, Path)) and not Path(scene).is_file():
+                raise ValueError(f"reset option 'scene': no scene file {str(scene)!r}")
+            try:
+                out = Scene.from_dict(scene) if isinstance(scene, dict) else Scene.load(Path(scene))
+            except ValueError as e:
+                raise ValueError(f"reset option 'scene': {e}") from None
+        else:
+            raise ValueError(f"reset option 'scene' must be a Scene, a scene dict or the path of a scene JSON file, "
+                             f"got {type(scene).__name__}")
+        if out.object_set != self.world_config.object_set:
+            raise ValueError(f"reset option 'scene' uses object set {out.object_set!r}, the env "
+                             f"{self.world_config.object_set!r}")
+        return out
 
-    def _check_grasps(self, value) -> np.ndarray:
-        a = grasp_array(value)
-        if a.shape[0] > self.max_grasps:
-            raise ValueError(
-                f"grasps has {a.shape[0]} rows but max_grasps={self.max_grasps} (the action space's grasp Box is "
-                f"({self.max_grasps}, 8)): pass at most {self.max_grasps} ranked rows, or make the env with max_grasps={a.shape[0]}"
-            )
-        return a
+    def _target_option(self, target, scene: Scene | None):
+        """The ``target`` option checked as far as ``scene`` allows (None: not known yet, a generated scene
+        of ``num_objects`` objects): an index is returned as an int, a name as itself."""
+        n = len(scene.objects) if scene is not None else self.config.num_objects
+        if isinstance(target, str):
+            if scene is not None:
+                return self._target_index(scene, target)
+            return target
+        t = as_integer(target, f"reset option 'target' (an object index in [0, {n - 1}] or an object name)")
+        if not 0 <= t < n:
+            raise ValueError(f"reset option 'target': index {t} out of range [0, {n - 1}]")
+        return t
 
     @staticmethod
     def _target_index(scene: Scene, target) -> int:
         if isinstance(target, str):
             names = [o.name for o in scene.objects]
             if target not in names:
-                raise ValueError(f"target {target!r} is not in the scene; objects: {names}")
+                raise ValueError(f"reset option 'target': {target!r} is not in the scene; objects: {names}")
             return names.index(target)
-        t = int(target)
+        t = as_integer(target, "reset option 'target'")
         if not 0 <= t < len(scene.objects):
-            raise ValueError(f"target index {t} out of range [0, {len(scene.objects) - 1}]")
+            raise ValueError(f"reset option 'target': index {t} out of range [0, {len(scene.objects) - 1}]")
         return t

@@ -24,6 +24,15 @@ SCENE_SOURCES = ("auto", "pool", "generate")
 RENDER_MODES = ("rgb_array",)
 MIN_IMAGE_SIZE = 256
 """Smallest image side the camera renders (``CameraConfig``)."""
+MAX_IMAGE_SIZE = 1024
+"""Largest image side: an observation holds every view slot's RGB, depth and mask (4 slots at 1024 px: 32 MB)."""
+MAX_OBJECTS = 30
+"""Most objects per generated scene: the benchmark uses 10, the YCB set has 30, and a reset's drop-and-settle
+grows with the count (a 60-object reset took 66 s)."""
+MAX_CANDIDATES = 1024
+"""Most candidate views: every reset plans the arm's IK for each of them (128 by default)."""
+MAX_GRASPS = 256
+"""Most rows of the grasp action."""
 
 
 @dataclass(frozen=True)
@@ -33,21 +42,22 @@ class EnvConfig:
     object_set: str = "procedural"
     """``"procedural"`` (objects shipped with pybullet, works offline) or ``"ycb"`` (needs the YCB data)."""
     num_objects: int = 10
-    """Objects per generated scene, >= 1."""
+    """Objects per generated scene, in [1, 30] (``MAX_OBJECTS``)."""
     num_initial_views: int = 2
     """1 or 2 of the protocol's fixed initial views."""
     view_budget: int = 2
-    """View actions allowed before the grasp, >= 0."""
+    """View actions allowed before the grasp, in [0, num_candidates] (each view visits another candidate)."""
     num_candidates: int = 128
-    """Candidate views offered per episode, >= 1."""
+    """Candidate views offered per episode, in [1, 1024] (``MAX_CANDIDATES``)."""
     image_size: int | tuple[int, int] = 256
-    """Side (or ``(width, height)``) of the rendered images, >= 256."""
+    """Side (or ``(width, height)``) of the rendered images, in [256, 1024]."""
     renderer: str = "tiny"
     """``"tiny"`` (CPU, deterministic) or ``"egl"``."""
     max_grasps: int = 16
-    """Rows of the grasp action (the ranked list), >= 1; more rows are refused."""
+    """Rows of the grasp action (the ranked list), in [1, 256]; more rows are refused."""
     view_cost: float = 0.0
-    """Reward subtracted per view step (finite)."""
+    """Reward subtracted per view step, in [0, 1]: a success is worth 1, so a negative cost would pay for looking
+    and a cost above 1 would make one view outweigh a success."""
     gripper: str = "arm"
     """``"arm"``: the wrist camera rides on the arm, so the env needs it."""
     object_set_kwargs: dict = field(default_factory=dict)
@@ -73,12 +83,15 @@ class EnvConfig:
         if self.gripper != "arm":
             hint = " ('free_hand' has no arm to carry the wrist camera; use World(WorldConfig(gripper='free_hand')) directly)"
             raise ValueError(f"gripper must be 'arm' for the env, got {self.gripper!r}" + (hint if self.gripper in GRIPPERS else ""))
-        for name, low, high in (("num_objects", 1, None), ("num_initial_views", 1, 2), ("view_budget", 0, None),
-                                ("num_candidates", 1, None), ("max_grasps", 1, None)):
+        for name, low, high in (("num_objects", 1, MAX_OBJECTS), ("num_initial_views", 1, 2),
+                                ("num_candidates", 1, MAX_CANDIDATES), ("max_grasps", 1, MAX_GRASPS)):
             object.__setattr__(self, name, _int_field(name, getattr(self, name), low, high))
+        object.__setattr__(self, "view_budget", _int_field("view_budget", self.view_budget, 0, self.num_candidates))
         v = self.view_cost
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v):
-            raise ValueError(f"view_cost must be a finite number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not math.isfinite(v) \
+                or not 0.0 <= v <= 1.0:
+            raise ValueError(f"view_cost must be a number in [0, 1] (a success is worth 1: a negative cost pays for "
+                             f"looking, one above 1 outweighs a success), got {v!r}")
         object.__setattr__(self, "view_cost", float(v))
         if self.object_set_kwargs is None:
             object.__setattr__(self, "object_set_kwargs", {})
@@ -147,7 +160,8 @@ def _int_field(name: str, value, low: int, high: int | None = None) -> int:
 
 def _image_size_field(image_size) -> tuple[int, int]:
     """``image_size`` as (width, height); ValueError naming ``image_size`` and the allowed values otherwise."""
-    allowed = f"an int >= {MIN_IMAGE_SIZE} or a (width, height) pair of ints >= {MIN_IMAGE_SIZE} (the camera's smallest resolution)"
+    allowed = (f"an int in [{MIN_IMAGE_SIZE}, {MAX_IMAGE_SIZE}] or a (width, height) pair of such ints (the camera's "
+               "smallest resolution; the largest keeps an observation within tens of MB)")
     if isinstance(image_size, (int, np.integer)) and not isinstance(image_size, (bool, np.bool_)):
         size = (int(image_size), int(image_size))
     elif (
@@ -158,6 +172,6 @@ def _image_size_field(image_size) -> tuple[int, int]:
         size = (int(image_size[0]), int(image_size[1]))
     else:
         raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
-    if min(size) < MIN_IMAGE_SIZE:
+    if min(size) < MIN_IMAGE_SIZE or max(size) > MAX_IMAGE_SIZE:
         raise ValueError(f"image_size must be {allowed}, got {image_size!r}")
     return size

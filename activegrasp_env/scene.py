@@ -73,6 +73,9 @@ class Scene:
     @staticmethod
     def from_dict(d: dict) -> "Scene":
         """Parse a dict written by :meth:`to_dict`; ValueError on anything malformed."""
+        if not isinstance(d, dict):
+            raise ValueError(f"a scene description is a JSON object (dict) with 'format', 'object_set', 'objects' and "
+                             f"'target', got {type(d).__name__}")
         try:
             if d.get("format") != SCENE_FORMAT:
                 raise ValueError(f"unsupported scene format {d.get('format')!r} (this version reads {SCENE_FORMAT})")
@@ -89,7 +92,7 @@ class Scene:
                 if len(o.position) != 3 or len(o.orientation) != 4:
                     raise ValueError(f"object {o.name!r}: position needs 3 values and orientation 4")
             return Scene(str(d["object_set"]), objs, int(d["target"]), d.get("seed"), dict(d.get("meta", {})))
-        except (KeyError, TypeError) as e:
+        except (KeyError, TypeError, AttributeError) as e:
             raise ValueError(f"malformed scene description: {e!r}") from e
 
     def save(self, path: str | Path) -> None:
@@ -101,9 +104,12 @@ class Scene:
         """Read a scene JSON file."""
         try:
             d = json.loads(Path(path).read_text())
-        except json.JSONDecodeError as e:
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
             raise ValueError(f"{path}: not a valid scene JSON file ({e})") from e
-        return Scene.from_dict(d)
+        try:
+            return Scene.from_dict(d)
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
 
 
 # -- scene pools -------------------------------------------------------------------------------------------------

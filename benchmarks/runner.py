@@ -557,6 +557,10 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         import_ray()  # fail before any work
     if workers is not None and workers < 0:
         raise RunError(f"workers must be >= 0, got {workers}")
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 0):
+        raise RunError(f"limit must be None or an integer >= 0, got {limit!r}")
+    if threads is not None and (isinstance(threads, bool) or not isinstance(threads, int) or threads < 1):
+        raise RunError(f"threads must be None or an integer >= 1, got {threads!r}")
     proto = load_protocol(protocol)
     specs = parse_methods(list(methods))
     trials = trial_list(proto)
@@ -606,7 +610,7 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                 reused += 1
             units = left
         if limit is not None:
-            units = units[: max(0, limit)]
+            units = units[:limit]
         base = {"protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials), "version": version,
                 "host_facts": here,
                 "renderer": proto.renderer, "view_budget": None, "executed_index": -1, "p_success": None, "views": [],
@@ -766,6 +770,19 @@ def _progress_bar(total: int, initial: int, name: str, enabled: bool):
 
 
 # ---------------------------------------------------------------------------------------------------------- CLI
+def _count(low: int, what: str):
+    """An argparse type: an integer >= ``low``, else an error that says so."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{what} must be an integer >= {low}, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"{what} must be an integer >= {low}, got {v}")
+        return v
+    return parse
+
+
 def main(argv: list[str] | None = None) -> int:
     """``activegrasp bench run``: run a protocol, then print its table."""
     ap = argparse.ArgumentParser(prog="activegrasp bench run", description=__doc__.splitlines()[0],
@@ -774,14 +791,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", nargs="+", required=True,
                     help="selector+grasp, e.g. random+antipodal fisherrf+ebm random10+ebm my_pkg.mod:Sel+ebm")
     ap.add_argument("--out", default="results", help="results folder (default: results/)")
-    ap.add_argument("--workers", type=int, default=None,
+    ap.add_argument("--workers", type=_count(0, "--workers"), default=None,
                     help="worker processes (default 1; 0: in this process) or Ray actors (default: the cluster's CPUs)")
     ap.add_argument("--backend", choices=BACKENDS, default="process")
     ap.add_argument("--address", default=None, help="Ray cluster address (e.g. auto or ray://host:10001); "
                                                     "default: a local Ray instance")
-    ap.add_argument("--threads", type=int, default=1, help="torch threads per worker (default 1)")
+    ap.add_argument("--threads", type=_count(1, "--threads"), default=1, help="torch threads per worker (default 1)")
     ap.add_argument("--retry-errors", action="store_true", help="run again the trials recorded as errors")
-    ap.add_argument("--limit", type=int, default=None, help="run at most this many trials in this sitting")
+    ap.add_argument("--limit", type=_count(0, "--limit"), default=None,
+                    help="run at most this many trials in this sitting (0: only copy --reuse records)")
     ap.add_argument("--reuse", nargs="+", default=None, metavar="RESULTS",
                     help="results files or folders of other protocols: trials they share with this one (same env "
                          "settings, scene, target and seed), recorded by this package version, are copied instead of "

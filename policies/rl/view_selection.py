@@ -185,8 +185,12 @@ def generate_scenes(env: gym.Env, n: int, seed: int = 0) -> list[dict]:
     return [env.reset(seed=int(seed) + i)[1]["scene"] for i in range(int(n))]
 
 
-class ViewSelectionEnv(gym.Wrapper):
+class ViewSelectionEnv(gym.Env):
     """Discrete next-best-view selection on top of an ActiveGrasp env (see the module docstring).
+
+    An env of its own (not a ``gym.Wrapper``): ``unwrapped`` is this env, with its ``Discrete`` action space,
+    so checkers that look at ``env.unwrapped`` (SB3's ``check_env``) see the problem the agent solves. The
+    ActiveGrasp env it drives is ``base_env`` (closed with it).
 
     Parameters
     ----------
@@ -233,7 +237,10 @@ class ViewSelectionEnv(gym.Wrapper):
         record_actions: bool = False,
         early_grasp: bool = True,
     ):
-        super().__init__(env)
+        super().__init__()
+        self.env = env
+        self.base_env = env
+        """The ActiveGrasp env the view choices are played in (as given: bare or from ``gym.make``)."""
         base = env.unwrapped
         for attr in ("protocol", "view_budget", "max_grasps", "num_slots"):
             if not hasattr(base, attr):
@@ -270,9 +277,26 @@ class ViewSelectionEnv(gym.Wrapper):
         self.timings: dict[str, float] = {}
         """Wall-clock seconds of the last step's phases (kept out of ``info``, which stays deterministic)."""
 
+    @property
+    def render_mode(self):
+        return self.env.render_mode
+
+    def render(self):
+        """The ActiveGrasp env's render (a third-person image with ``render_mode="rgb_array"``)."""
+        return self.env.render()
+
+    def close(self):
+        """Close the ActiveGrasp env (safe to call more than once)."""
+        self.env.close()
+        self._done = True
+
     # -- gymnasium API ---------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset the wrapped env (on the next fixed scene if ``scenes`` was given) and encode the observation."""
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
+        super().reset(seed=seed)
+        self._done = True  # until the reset below has succeeded
         options = dict(options or {})
         if seed is not None:  # the wrapper's own streams (the wrapped env is reseeded with the same seed)
             self._scene_rng = np.random.default_rng([int(seed), 0])
@@ -291,7 +315,8 @@ class ViewSelectionEnv(gym.Wrapper):
     def step(self, action):
         """A view action (0..K-1) or "grasp now" (K)."""
         if self._done:
-            raise RuntimeError("the episode has terminated: call reset() before step()")
+            raise RuntimeError("no episode to step in (not reset yet, terminated, or the last reset failed): call "
+                               "reset() before step()")
         a = self._check_action(action)
         mask = self.action_masks()
         allowed = bool(mask[a])

@@ -6,6 +6,8 @@ names the file and says what was expected.
 from __future__ import annotations
 
 import os
+import pickle
+import zipfile
 from pathlib import Path
 
 import torch
@@ -27,10 +29,17 @@ def read_checkpoint(path: str | os.PathLike) -> dict:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no checkpoint at {path}")
+    if not zipfile.is_zipfile(path):
+        raise ValueError(f"{path}: not a checkpoint file (a PyTorch checkpoint is a zip archive and this file is not: "
+                         "corrupt, truncated or of another format)")
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises several types for corrupt files
-        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {e})") from e
+    except pickle.UnpicklingError:
+        raise ValueError(f"{path}: a PyTorch file holding objects other than tensors and plain containers, so not an "
+                         "ActiveGrasp checkpoint (ours hold only weights and settings); it was not loaded") from None
+    except Exception as e:  # torch raises several types for corrupt archives
+        first = str(e).splitlines()[0] if str(e) else ""
+        raise ValueError(f"{path}: not a readable checkpoint ({type(e).__name__}: {first})") from None
     if not isinstance(state, dict) or state.get("format") != FORMAT:
         got = state.get("format") if isinstance(state, dict) else type(state).__name__
         raise ValueError(f"{path}: expected an ActiveGrasp EBM checkpoint (format {FORMAT!r}), got {got!r}")

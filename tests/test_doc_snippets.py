@@ -1,0 +1,41 @@
+"""The Python examples of the README and docs/view_selectors.md run as written, each alone in a fresh process
+(a block may not lean on names an earlier block defined)."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ("README.md", "docs/view_selectors.md")
+
+
+def _blocks(doc: str) -> list[tuple[str, int, str]]:
+    text = (ROOT / doc).read_text()
+    out = []
+    for m in re.finditer(r"^```python\n(.*?)^```$", text, flags=re.S | re.M):
+        out.append((doc, text[: m.start()].count("\n") + 1, m.group(1)))
+    return out
+
+
+BLOCKS = [b for doc in DOCS for b in _blocks(doc)]
+
+
+def test_the_docs_have_the_examples_this_test_runs():
+    assert len([b for b in BLOCKS if b[0] == "README.md"]) >= 5 and len(BLOCKS) >= 10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("doc,line,code", BLOCKS, ids=[f"{d}:{n}" for d, n, _ in BLOCKS])
+def test_a_doc_example_runs_alone(doc, line, code, tmp_path, request):
+    if "ActiveGrasp-YCB" in code or 'object_set="ycb"' in code:
+        request.getfixturevalue("ycb_dir")  # skips without the YCB files
+    script = tmp_path / ("my_views.py" if "my_views:" in code else "example.py")
+    script.write_text(code)
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    p = subprocess.run([sys.executable, script.name], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"{doc}:{line} failed\n{code}\n--- stderr ---\n{p.stderr[-3000:]}"
