@@ -293,10 +293,10 @@ class ViewSelectionEnv(gym.Env):
     # -- gymnasium API ---------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset the wrapped env (on the next fixed scene if ``scenes`` was given) and encode the observation."""
+        self._done = True  # until this reset has succeeded: a failed one leaves no episode to step in
         if options is not None and not isinstance(options, dict):
             raise ValueError(f"reset options must be a dict or None, got {type(options).__name__}")
         super().reset(seed=seed)
-        self._done = True  # until the reset below has succeeded
         options = dict(options or {})
         if seed is not None:  # the wrapper's own streams (the wrapped env is reseeded with the same seed)
             self._scene_rng = np.random.default_rng([int(seed), 0])
