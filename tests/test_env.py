@@ -147,13 +147,15 @@ def test_bad_grasp_rows_are_rejected_and_all_rejected_is_invalid(penv):
     penv.reset(seed=4)
     rows = np.full((16, 8), np.nan)
     rows[0] = [0.5, 0.0, 0.1, np.nan, 0, 0, 1, 0.08]
-    rows[1] = [0.5, 0.0, 0.1, 0, 0, 0, 0, 0.08]
-    rows[2] = [0.5, 3.0, 0.1, 1, 0, 0, 0, 0.08]
+    with pytest.raises(ValueError, match="grasp row 0 mixes NaN"):  # not an action: refused before anything moves
+        penv.step((1, rows))
+    rows[0] = [0.5, 0.0, 0.1, 0, 0, 0, 0, 0.08]
+    rows[1] = [0.5, 0.9, 0.1, 1, 0, 0, 0, 0.08]  # within the action bounds, beyond the table's y range of 0.6 m
     _, reward, term, _, info = penv.step((1, rows))
     assert term and reward == 0.0 and info["outcome"] == "invalid"
     assert info["executed_index"] == -1 and "rejected" in info["invalid_reason"]
     assert info["outcome_reason"] == info["invalid_reason"]
-    assert "NaN" in info["rejections"][0] and "zero-norm" in info["rejections"][1] and "off the table" in info["rejections"][2]
+    assert "zero-norm" in info["rejections"][0] and "off the table" in info["rejections"][1]
     penv.reset(seed=4)
     _, _, _, _, info = penv.step((1, np.full((16, 8), np.nan)))
     assert info["outcome"] == "invalid" and info["invalid_reason"] == "no grasp given"
