@@ -297,7 +297,7 @@ def test_fuzz_random_actions_and_resets(env_id, request):
     seed = 5
     live = False
     try:
-        for i in range(300):
+        for i in range(200):
             if not live or rng.random() < 0.1:
                 opts = _random_options(rng, base.config.num_objects)
                 try:

@@ -1,5 +1,6 @@
 """The Python examples of the README and docs/view_selectors.md run as written, each alone in a fresh process
-(a block may not lean on names an earlier block defined)."""
+(a block may not lean on names an earlier block defined). A block right after the line
+``<!-- doc-example: outline, not run -->`` is an outline of an interface and is skipped."""
 from __future__ import annotations
 
 import os
@@ -18,6 +19,8 @@ def _blocks(doc: str) -> list[tuple[str, int, str]]:
     text = (ROOT / doc).read_text()
     out = []
     for m in re.finditer(r"^```python\n(.*?)^```$", text, flags=re.S | re.M):
+        if text[: m.start()].rstrip().endswith("<!-- doc-example: outline, not run -->"):
+            continue  # an interface outline, marked as such where it stands
         out.append((doc, text[: m.start()].count("\n") + 1, m.group(1)))
     return out
 
