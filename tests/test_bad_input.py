@@ -237,6 +237,27 @@ def test_view_selection_env_is_its_own_unwrapped_env_and_refuses_bad_actions():
         env.close()
 
 
+@pytest.mark.parametrize("kwargs,message", [
+    ({"image_size": 0}, r"image_size must be an integer in \[1, 1024\]"),
+    ({"image_size": 64.0}, r"image_size must be an integer in \[1, 1024\]"),
+    ({"channels": "rgb"}, r"channels must be a sequence of names .* got the string 'rgb'"),
+    ({"channels": ("rgb", "rgb")}, r"channels must be distinct names"),
+    ({"depth_range": ("a", "b")}, r"depth_range must be a \(lo, hi\) pair of numbers"),
+    ({"depth_range": (1.0, 0.5)}, r"depth_range must satisfy 0 <= lo < hi"),
+    ({"scenes": []}, r"scenes must not be empty"),
+    ({"grasp_policy": 3}, r"grasp_policy must be callable"),
+])
+def test_view_selection_env_arguments_are_checked(kwargs, message):
+    from policies.rl.view_selection import ViewSelectionEnv
+
+    env = ActiveGraspEnv(num_candidates=K)
+    try:
+        with pytest.raises((ValueError, TypeError), match=message):
+            ViewSelectionEnv(env, **kwargs)
+    finally:
+        env.close()
+
+
 @pytest.mark.slow
 def test_checkers_accept_the_view_selection_env_built_every_way():
     import gymnasium as gym

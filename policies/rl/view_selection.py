@@ -106,13 +106,19 @@ class ObservationEncoder:
 
     def __init__(self, num_slots: int, image_size: int = 64, channels: Sequence[str] = ("rgb", "depth", "mask"),
                  depth_range: tuple[float, float] = (0.1, 1.2)):
-        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or image_size < 1:
-            raise ValueError(f"image_size must be a positive integer, got {image_size!r}")
+        if isinstance(image_size, bool) or not isinstance(image_size, (int, np.integer)) or not 1 <= image_size <= 1024:
+            raise ValueError(f"image_size must be an integer in [1, 1024] (the side of the agent's image), got {image_size!r}")
+        if isinstance(channels, str):
+            raise ValueError(f"channels must be a sequence of names from {tuple(CHANNELS)}, e.g. ('rgb', 'depth'), "
+                             f"got the string {channels!r}")
         channels = tuple(channels)
         if not channels or any(c not in CHANNELS for c in channels) or len(set(channels)) != len(channels):
             raise ValueError(f"channels must be distinct names from {tuple(CHANNELS)}, got {channels}")
-        lo, hi = (float(v) for v in depth_range)
-        if not 0.0 <= lo < hi:
+        try:
+            lo, hi = (float(v) for v in depth_range)
+        except (TypeError, ValueError):
+            raise ValueError(f"depth_range must be a (lo, hi) pair of numbers in metres, got {depth_range!r}") from None
+        if not 0.0 <= lo < hi < float("inf"):
             raise ValueError(f"depth_range must satisfy 0 <= lo < hi, got {depth_range}")
         self.num_slots, self.image_size, self.channels, self.depth_range = int(num_slots), int(image_size), channels, (lo, hi)
         self.per_slot = sum(CHANNELS[n] for n in channels)
