@@ -204,7 +204,7 @@ def test_checkpoint_round_trip_and_bad_files(tmp_path):
     with pytest.raises(ValueError, match="made for network"):
         load_checkpoint(tmp_path / "m.pt", GraspEnergyModel(NetworkConfig()), expect_config=asdict(NetworkConfig()))
     (tmp_path / "bad.pt").write_bytes(b"garbage")
-    with pytest.raises(ValueError, match="bad.pt: not a readable checkpoint"):
+    with pytest.raises(ValueError, match="bad.pt: not a checkpoint file"):
         load_checkpoint(tmp_path / "bad.pt", other)
     torch.save({"weights": 1}, tmp_path / "foreign.pt")
     with pytest.raises(ValueError, match="expected an ActiveGrasp EBM checkpoint"):

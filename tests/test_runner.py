@@ -152,8 +152,8 @@ def test_target_rule_by_hand():
     ('[protocol]\nname = "x"\n[targets]\nmax_min_extent = 0\n', r"targets.max_min_extent must be a finite number > 0.0"),
     ('[protocol]\nname = "x"\n[trials]\nper_target = 0\n', r"trials.per_target must be an integer >= 1, got 0"),
     ('[protocol]\nname = "x"\n[env]\nrenderer = "opengl"\n', r"env.renderer must be one of \['tiny', 'egl'\], got 'opengl'"),
-    ('[protocol]\nname = "x"\n[env]\nview_budget = -1\n', r"\[env\]: view_budget must be an integer >= 0, got -1"),
-    ('[protocol]\nname = "x"\n[env]\nimage_size = 64\n', r"\[env\]: image_size must be an int >= 256"),
+    ('[protocol]\nname = "x"\n[env]\nview_budget = -1\n', r"\[env\]: view_budget must be an integer in \[0, 128\], got -1"),
+    ('[protocol]\nname = "x"\n[env]\nimage_size = 64\n', r"\[env\]: image_size must be an int in \[256, 1024\]"),
     ('scenes = 3\n[protocol]\nname = "x"\n', r"\[scenes\] must be a table"),
     ('[protocol\nname = "x"\n', r"not valid TOML"),
 ])
