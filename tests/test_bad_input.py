@@ -146,9 +146,11 @@ def test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions()
         bad = padded.copy()
         bad[0, 7] = 0.5
         assert not space.contains((1, bad))
-        for name in ("antipodal", "ebm-centred"):
+        from policies.grasping.registry import available_grasp_policies
+
+        for name in available_grasp_policies():  # every shipped policy; two scenes for the benchmark's two
             policy = make_grasp_policy(name)
-            for seed in (0, 1):
+            for seed in ((0, 1) if name in ("antipodal", "ebm-centred") else (0,)):
                 obs, _ = env.reset(seed=seed)
                 rows = policy(views_from_observation(obs), max_grasps=env.max_grasps, seed=seed)
                 assert space.contains((1, rows)), (name, seed, rows)
