@@ -1,6 +1,6 @@
-"""The Python examples of the README and docs/view_selectors.md run as written, each alone in a fresh process
-(a block may not lean on names an earlier block defined). A block right after the line
-``<!-- doc-example: outline, not run -->`` is an outline of an interface and is skipped."""
+"""The Python examples of the README and docs/*.md run as written, each alone in a fresh process (a block may
+not lean on names an earlier block defined). A block right after a line ``<!-- doc-example: <why>, not run -->``
+(an outline of an interface, or an example that needs a generated dataset) is skipped."""
 from __future__ import annotations
 
 import os
@@ -12,15 +12,16 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCS = ("README.md", "docs/view_selectors.md")
+DOCS = ("README.md", *sorted(f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")))
 
 
 def _blocks(doc: str) -> list[tuple[str, int, str]]:
     text = (ROOT / doc).read_text()
     out = []
     for m in re.finditer(r"^```python\n(.*?)^```$", text, flags=re.S | re.M):
-        if text[: m.start()].rstrip().endswith("<!-- doc-example: outline, not run -->"):
-            continue  # an interface outline, marked as such where it stands
+        before = text[: m.start()].rstrip().rsplit("\n", 1)[-1]
+        if before.startswith("<!-- doc-example:") and before.endswith("not run -->"):
+            continue  # an outline of an interface, or an example that needs data, marked as such where it stands
         out.append((doc, text[: m.start()].count("\n") + 1, m.group(1)))
     return out
 
