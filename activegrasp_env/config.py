@@ -115,7 +115,7 @@ class MotionConfig:
     """Camera rolls about the optical axis tried per candidate view (evenly spaced, 0 first, then the
     smallest turns). Roll changes only how the image is rotated, not what it sees; 1 fixes the roll.
     4 (every 90 degrees) reaches nearly all that 8 does at half the extra planning time
-    (``python -m benchmarks.reachability``)."""
+    (``python -m benchmarks.speed.reachability``)."""
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,6 @@ the closest match. Every value error names the field and its allowed values.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from .config import GRIPPERS, RENDERERS, CameraConfig, SceneConfig, WorldConfig
+from .naming import did_you_mean, unknown_keys
 from .objects import OBJECT_SETS
 from .protocol import ProtocolConfig
 
@@ -113,9 +113,7 @@ class EnvConfig:
         allowed = [f.name for f in dataclasses.fields(cls)]
         unknown = [k for k in values if k not in allowed]
         if unknown:
-            hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, allowed, n=1)) else repr(k)
-                     for k in unknown]
-            raise ValueError(f"unknown env option(s) {', '.join(hints)}; allowed: {allowed}")
+            raise ValueError(f"unknown env option(s) {unknown_keys(unknown, allowed)}; allowed: {allowed}")
         return cls(**values)
 
     # -- derived configs --------------------------------------------------------------------------------------------
@@ -143,9 +141,7 @@ class EnvConfig:
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:
     if value not in allowed:
-        close = difflib.get_close_matches(str(value), allowed, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"{name} must be one of {allowed}, got {value!r}{hint}")
+        raise ValueError(f"{name} must be one of {allowed}, got {value!r}{did_you_mean(str(value), allowed)}")
 
 
 def _int_field(name: str, value, low: int, high: int | None = None) -> int:

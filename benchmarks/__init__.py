@@ -1,0 +1,38 @@
+"""The benchmark: protocols, the runner, records, the report, and the speed scripts.
+
+Every module here is part of the benchmark or one of its speed scripts (``tests/test_import_rules.py`` checks
+that each is listed below). One-off studies live in the top-level ``experiments/`` folder, which is not
+installed.
+
+The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``activegrasp scenes``):
+
+========================  =======================================================================================
+``cli``                   the ``activegrasp`` console script: subcommands -> modules
+``protocol``              protocol TOML files -> validated :class:`~benchmarks.protocol.Protocol` and its trials
+``methods``               ``"<selector>+<grasp policy>"`` method strings, parsed and built
+``runner``                scheduling: which (method, trial) units still run, reuse, sittings; ``bench run``
+``trial_worker``          one trial of one method -> its record (the shared episode loop inside)
+``backends``              where trials run: this process, spawned processes, Ray actors
+``records``               the results format: the record schema, reading (one rule for a torn line), appending
+``host``                  the host facts a record carries and the key that says which hosts agree bit for bit
+``stats``                 Wilson intervals, the exact McNemar test, ECE
+``report``                tables, plots and the leaderboard of results; ``bench report``
+``view_stats``            which views each method chose, from the records
+``make_scenes``           regenerate the fixed benchmark scene files and scene pools
+``demo``                  ``make demo``: a few episodes and the view sheet
+``view_sheet``            contact sheets of RGB-D views (the demo's picture)
+========================  =======================================================================================
+
+Speed scripts (``activegrasp bench world|env|map|views|sampler|rl|energy|reach``), in ``benchmarks/speed/``:
+
+========================  =======================================================================================
+``speed/world``           the simulated world: resets, renders, grasps, memory growth
+``speed/env``             the Gymnasium env: reset, view step, grasp step, episode; vector envs
+``speed/map``             the Gaussian map: compiled kernel vs the torch reference, ranking fidelity, updates
+``speed/views``           decision time of every view selector, by phase
+``speed/sampler``         Langevin sampler settings: decision time against sample quality
+``speed/rl``              RL training steps per second with 1 and 2 env workers
+``speed/energy_eval``     cost of one grasp-model evaluation by network size
+``speed/reachability``    reachable candidate views, camera roll fixed vs free
+========================  =======================================================================================
+"""

@@ -6,7 +6,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp download ycb --dir ~/ycb      # fetch and sha256-check the YCB files
     activegrasp verify ycb --dir ~/ycb        # check a local copy against the manifest
     activegrasp demo --out out/demo           # a few env episodes and the view sheet
-    activegrasp bench world|env|map|reach     # the speed and reachability benchmarks
+    activegrasp bench world|env|map|views|sampler|rl|energy|reach   # speed and reachability scripts
     activegrasp scenes                        # regenerate the fixed benchmark scene files
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
@@ -19,9 +19,13 @@ Modules are imported only when their subcommand runs, so ``activegrasp --help`` 
 from __future__ import annotations
 
 import argparse
-import difflib
 import importlib
+import os
+import subprocess
 import sys
+from pathlib import Path
+
+from activegrasp_env.naming import did_you_mean
 
 COMMANDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "download": ("activegrasp_env.assets", ("download",), "fetch and sha256-check object files (ycb)"),
@@ -34,17 +38,16 @@ COMMANDS: dict[str, tuple[str, tuple[str, ...], str]] = {
 
 GROUPS: dict[str, dict[str, tuple[str, str]]] = {
     "bench": {
-        "world": ("benchmarks.world_speed", "speed of the simulated world"),
-        "env": ("benchmarks.env_speed", "speed of the Gymnasium env (reset, view step, episode)"),
-        "map": ("benchmarks.map_speed", "speed and quality of the Gaussian map and its Fisher"),
-        "reach": ("benchmarks.reachability", "reachable candidate views, camera roll fixed vs free"),
-        "views": ("benchmarks.view_speed", "decision time of every view selector, by phase"),
-        "sampler": ("benchmarks.sampler_speed", "Langevin sampler settings: decision time against sample quality"),
-        "grasps": ("benchmarks.grasp_compare", "grasp policies side by side in the YCB env (SR, ECE(Bullet))"),
-        "ebm": ("benchmarks.ebm_eval", "the grasp model and its ablations on the YCB test split (Tab. 3)"),
+        "world": ("benchmarks.speed.world", "speed of the simulated world"),
+        "env": ("benchmarks.speed.env", "speed of the Gymnasium env (reset, view step, episode)"),
+        "map": ("benchmarks.speed.map", "speed and quality of the Gaussian map and its Fisher"),
+        "reach": ("benchmarks.speed.reachability", "reachable candidate views, camera roll fixed vs free"),
+        "views": ("benchmarks.speed.views", "decision time of every view selector, by phase"),
+        "sampler": ("benchmarks.speed.sampler", "Langevin sampler settings: decision time against sample quality"),
+        "energy": ("benchmarks.speed.energy_eval", "cost of one grasp-model evaluation by network size"),
         "run": ("benchmarks.runner", "run a benchmark protocol (quick, paper100, paper400) for some methods, resumable"),
         "report": ("benchmarks.report", "tables, plots and the leaderboard of benchmark results"),
-        "rl": ("benchmarks.rl_speed", "RL training steps per second with 1 and 2 env workers"),
+        "rl": ("benchmarks.speed.rl", "RL training steps per second with 1 and 2 env workers"),
     },
     "train": {
         "ebm": ("policies.grasping.ebm.training", "train the energy-based grasp model on a grasp dataset"),
@@ -58,15 +61,29 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
 }
 """subcommand -> {sub-subcommand -> (module, help)}."""
 
-
-def _suggest(word: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(word, choices, n=1)
-    return f"; did you mean {close[0]!r}?" if close else ""
+MOVED: dict[tuple[str, str], str] = {
+    ("bench", "grasps"): "experiments.grasp_compare",
+    ("bench", "ebm"): "experiments.ebm_eval",
+}
+"""Deprecated in 0.2, removed in 0.3: subcommands whose modules moved to the lab notebook (``experiments/``, not
+installed). From a checkout they still run (``python -m`` with the checkout on the path), with a warning."""
 
 
 def _run(module: str, argv: list[str]) -> int:
     result = importlib.import_module(module).main(argv)
     return int(result or 0)
+
+
+def _run_moved(module: str, old: str, argv: list[str]) -> int:
+    root = Path(__file__).resolve().parents[1]
+    if not (root / module.replace(".", "/")).is_dir():
+        print(f"{old}: this command moved to the lab notebook; run `python -m {module}` from a checkout of the "
+              "project (experiments/ is not installed)", file=sys.stderr)
+        return 2
+    print(f"warning: `{old}` is deprecated and will be removed in 0.3; run `python -m {module}` from the "
+          "checkout instead", file=sys.stderr)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")]))}
+    return subprocess.run([sys.executable, "-m", module, *argv], env=env).returncode
 
 
 def parser() -> argparse.ArgumentParser:
@@ -99,11 +116,13 @@ def main(argv: list[str] | None = None) -> int:
             for sub, (_, help_) in subs.items():
                 print(f"  {sub:<16} {help_}")
             return 0 if rest else 2
+        if (cmd, rest[0]) in MOVED:
+            return _run_moved(MOVED[cmd, rest[0]], f"activegrasp {cmd} {rest[0]}", rest[1:])
         if rest[0] not in subs:
-            print(f"activegrasp {cmd}: unknown {rest[0]!r}{_suggest(rest[0], list(subs))} choose from {list(subs)}", file=sys.stderr)
+            print(f"activegrasp {cmd}: unknown {rest[0]!r}{did_you_mean(rest[0], subs)}; choose from {list(subs)}", file=sys.stderr)
             return 2
         return _run(subs[rest[0]][0], rest[1:])
-    print(f"activegrasp: unknown command {cmd!r}{_suggest(cmd, [*COMMANDS, *GROUPS])} choose from {[*COMMANDS, *GROUPS]}",
+    print(f"activegrasp: unknown command {cmd!r}{did_you_mean(cmd, [*COMMANDS, *GROUPS])}; choose from {[*COMMANDS, *GROUPS]}",
           file=sys.stderr)
     return 2
 

@@ -17,7 +17,8 @@ import gymnasium as gym
 
 import activegrasp_env  # noqa: F401  (registers the envs)
 from activegrasp_env.observation import views_from_observation
-from benchmarks.sheets import SheetStyle, save_episode_sheet
+from benchmarks.view_sheet import SheetStyle, save_episode_sheet
+from policies.episode import play_episode
 from policies.grasping.antipodal import AntipodalGraspPolicy
 from policies.views import RandomViewSelector
 
@@ -41,22 +42,25 @@ def main(argv: list[str] | None = None) -> None:
     try:
         for ep in range(a.episodes):
             t0 = time.perf_counter()
-            obs, info = env.reset(seed=a.seed + ep)
-            target = info["target_name"]
-            print(f"episode {ep}: target {target!r}, {info['num_reachable_candidates']} reachable candidate views")
-            cols = [f"initial {i + 1}" for i in range(int(obs["views_taken"]))]
-            while obs["views_left"] > 0 and obs["candidate_mask"].any():
-                idx = selector.select(obs)
-                obs, _, _, _, step_info = env.step((0, idx))
+            cols: list[str] = []
+
+            def started(obs: dict, info: dict) -> None:
+                print(f"episode {ep}: target {info['target_name']!r}, {info['num_reachable_candidates']} reachable "
+                      "candidate views")
+                cols.extend(f"initial {i + 1}" for i in range(int(obs["views_taken"])))
+
+            def viewed(idx: int, step_info: dict) -> None:
                 print(f"  view {idx}: {'taken' if step_info.get('view_taken') else step_info.get('view_rejected')}")
                 if step_info.get("view_taken"):
                     cols.append(f"candidate {idx}")
-            views = views_from_observation(obs)
-            grasps = grasp_policy(views, max_grasps=env.unwrapped.max_grasps, seed=a.seed + ep)
-            obs, reward, _, _, info = env.step((1, grasps))
+
+            played = play_episode(env, selector, grasp_policy, seed=a.seed + ep, reset_selector=False,
+                                  on_reset=started, on_view=viewed)
+            info, target = played.end, played.reset_info["target_name"]
+            views = views_from_observation(played.observation)
             outcomes.append(info["outcome"])
             why = f" ({info['outcome_reason']})" if info["outcome_reason"] else ""
-            print(f"  grasp: {info['outcome']}{why}, row {info['executed_index']}, reward {reward:.0f}, "
+            print(f"  grasp: {info['outcome']}{why}, row {info['executed_index']}, reward {played.reward:.0f}, "
                   f"camera path {info['camera_path_length']:.2f} m, {time.perf_counter() - t0:.1f} s wall")
             all_views.append(views)
             labels.append(cols)

@@ -19,8 +19,9 @@ The paper's methods: ``random+antipodal``, ``random+ebm``, ``random10+ebm``, ``f
 from __future__ import annotations
 
 import dataclasses
-import difflib
 from dataclasses import dataclass
+
+from activegrasp_env.naming import did_you_mean
 
 SELECTOR_ALIASES: dict[str, tuple[str, int]] = {"random10": ("random", 8)}
 """alias -> (selector name, views added to the protocol's view budget)."""
@@ -124,5 +125,4 @@ def build(method: Method):
 
 
 def _hint(word: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(word.lower(), choices, n=2, cutoff=0.5)
-    return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
+    return did_you_mean(word, choices, n=2, cutoff=0.5, fold_case=True)

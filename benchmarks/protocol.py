@@ -24,7 +24,6 @@ scenes a protocol selects; every method gets the same seed on a trial (paired co
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import hashlib
 import json
 import math
@@ -37,6 +36,7 @@ from typing import Any, Callable
 import numpy as np
 
 from activegrasp_assets import asset_path
+from activegrasp_env.naming import did_you_mean, unknown_keys
 
 ROOT = Path(__file__).resolve().parents[1]
 """The project root of a checkout (an installed package finds the shipped scenes through ``asset_path``)."""
@@ -147,9 +147,7 @@ def protocol_path(name_or_path: str | os.PathLike) -> Path:
     if p.is_file():
         return p
     names = shipped_protocols()
-    close = difflib.get_close_matches(s, names, n=1)
-    hint = f" (did you mean {close[0]!r}?)" if close else ""
-    raise ProtocolError(f"unknown protocol {s!r}{hint}; shipped protocols: {names}, or the path of a .toml file")
+    raise ProtocolError(f"unknown protocol {s!r}{did_you_mean(s, names)}; shipped protocols: {names}, or the path of a .toml file")
 
 
 def load_protocol(name_or_path: str | os.PathLike | Protocol) -> Protocol:
@@ -229,9 +227,7 @@ def parse_protocol(data: dict, base_dir: str | os.PathLike | None = None, source
 def _unknown_keys(where: str, table: dict, allowed: tuple[str, ...]) -> None:
     bad = [k for k in table if k not in allowed]
     if bad:
-        hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, allowed, n=1)) else repr(k)
-                 for k in bad]
-        raise ProtocolError(f"unknown key(s) {', '.join(hints)} in {where}; allowed keys: {list(allowed)}")
+        raise ProtocolError(f"unknown key(s) {unknown_keys(bad, allowed)} in {where}; allowed keys: {list(allowed)}")
 
 
 def _string(name: str, v: Any) -> str:
@@ -257,9 +253,7 @@ def _number(name: str, v: Any, low: float) -> float:
 
 def _choice(name: str, v: Any, allowed: tuple[str, ...]) -> str:
     if v not in allowed:
-        close = difflib.get_close_matches(str(v), allowed, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ProtocolError(f"{name} must be one of {list(allowed)}, got {v!r}{hint}")
+        raise ProtocolError(f"{name} must be one of {list(allowed)}, got {v!r}{did_you_mean(str(v), allowed)}")
     return v
 
 

@@ -20,20 +20,20 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 import math
 import sys
 from collections import Counter
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
 
+from . import records as records_io
 from .host import describe, record_bits_key
+from .stats import ECE_BINS, expected_calibration_error, mcnemar_exact, wilson  # noqa: F401  (public here too)
 
 OUTCOMES = ("success", "drop", "fail", "invalid")
-ECE_BINS = 15
 RELIABILITY_COLUMNS = 4
 """Reliability diagrams per row of the figure (more methods wrap onto further rows)."""
 STAGES = (("reset", "reset"), ("select", "view selection"), ("view_step", "view motion"),
@@ -45,71 +45,26 @@ class ReportError(ValueError):
     """Results that cannot be reported or merged together."""
 
 
-# --------------------------------------------------------------------------------------------------- statistics
-def wilson(k: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
-    """The 95 % Wilson score interval of k successes in n trials ((nan, nan) for n = 0)."""
-    if n == 0:
-        return float("nan"), float("nan")
-    p = k / n
-    denom = 1.0 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def mcnemar_exact(b: int, c: int) -> float:
-    """Two-sided exact McNemar p-value of b and c discordant pairs: 2 P(X <= min(b, c)), X ~ Bin(b + c, 1/2),
-    capped at 1 (1 when there is no discordant pair)."""
-    n = b + c
-    if n == 0:
-        return 1.0
-    tail = sum(math.comb(n, i) for i in range(min(b, c) + 1)) / 2**n
-    return min(1.0, 2.0 * tail)
-
-
-def expected_calibration_error(conf: Sequence[float], correct: Sequence[bool], bins: int = ECE_BINS) -> float:
-    """ECE with ``bins`` equal-width bins (the grasp model's own :func:`~policies.grasping.ebm.calibration.ece`)."""
-    from policies.grasping.ebm.calibration import ece
-
-    return ece(np.asarray(conf, dtype=np.float64), np.asarray(correct, dtype=np.float64), bins)
-
-
 # ------------------------------------------------------------------------------------------------------ loading
 def read_jsonl(path: str | Path) -> list[dict]:
-    """The records of one results file (a partly written last line, from a killed run, is ignored)."""
-    text = Path(path).read_text(encoding="utf-8")
-    lines = text.split("\n")
-    if lines and lines[-1].strip():  # no final newline: the last line was being written
-        lines = lines[:-1]
-    out = []
-    for n, line in enumerate(lines, 1):
-        if line.strip():
-            try:
-                out.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                raise ReportError(f"{path}:{n} is not a JSON record ({e})") from None
-    return out
+    """The records of one results file (:func:`benchmarks.records.read_jsonl`: a torn last line is left out)."""
+    try:
+        return records_io.read_jsonl(path)
+    except records_io.RecordsError as e:
+        raise ReportError(str(e)) from None
 
 
 def result_files(path: str | Path) -> list[Path]:
     """``path`` itself if a file, else the ``*.jsonl`` results files of a folder (not the ``*.runs.jsonl`` logs)."""
-    p = Path(path)
-    if p.is_file():
-        return [p]
-    if not p.is_dir():
-        raise ReportError(f"{p} is neither a results folder nor a .jsonl file")
-    files = sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(".runs.jsonl"))
-    if not files:
-        raise ReportError(f"{p} holds no <protocol>.jsonl results file")
-    return files
+    try:
+        return records_io.results_files(path)
+    except records_io.RecordsError as e:
+        raise ReportError(str(e)) from None
 
 
 def latest(records: Iterable[dict]) -> list[dict]:
     """One record per (method, trial): the last one (a retried error is superseded), in first-seen order."""
-    by_key: dict[tuple[str, int], dict] = {}
-    for r in records:
-        by_key[(r["method"], int(r["trial"]))] = r
-    return list(by_key.values())
+    return list(records_io.latest_records(records).values())
 
 
 def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:

@@ -16,453 +16,24 @@ optional extra: ``pip install "activegrasp[ray]"``). The record's fields and the
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
-import math
 import os
-import platform
 import sys
 import time
-import traceback
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterable, Iterator
+from typing import Iterable
 
-import numpy as np
-
+from .backends import BACKENDS, WorkerSetup, import_ray, run_inline, run_processes, run_ray
 from .host import describe, host_facts, record_bits_key
-from .methods import Method, parse_methods
-from .protocol import Protocol, ProtocolError, Trial, load_protocol, protocol_hash, trial_hashes, trial_list
-
-BACKENDS = ("process", "ray")
-WALL_KEYS = ("timings", "wall_s")
-"""Record fields that hold wall-clock measurements: everything else is deterministic."""
-RAY_INSTALL_HINT = 'pip install "activegrasp[ray]"  (or: pip install "ray>=2.9,<3")'
+from .methods import parse_methods
+from .protocol import Protocol, ProtocolError, load_protocol, protocol_hash, trial_hashes, trial_list
+from .records import (RecordsError, ResultsFile, ResultsLocked, RunContext, SittingLog, latest_records,
+                      package_version, read_jsonl, results_files, sitting_entry)
 
 
 class RunError(RuntimeError):
     """A run that cannot start (results file of another protocol or version, locked file, bad arguments)."""
-
-
-def package_version() -> str:
-    """The version of the project that makes the records."""
-    from activegrasp_env import __version__
-
-    return str(__version__)
-
-
-# ----------------------------------------------------------------------------------------------- JSON safety
-def jsonable(x: Any) -> Any:
-    """``x`` with numpy scalars and arrays, tuples and paths turned into plain JSON values (NaN/inf -> None)."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        x = float(x)
-        return x if math.isfinite(x) else None
-    if x is None or isinstance(x, str):
-        return x
-    if isinstance(x, os.PathLike):
-        return os.fspath(x)
-    return repr(x)
-
-
-# --------------------------------------------------------------------------------------------------- worker side
-class TrialWorker:
-    """Runs trials of one protocol; envs (one per distinct setting) and each method's policies are built on
-    first use and reused. :meth:`run` never raises (an Exception becomes an ``"error"`` record)."""
-
-    def __init__(self, protocol: Protocol, protocol_digest: str, num_trials: int, threads: int | None = 1,
-                 scenes: dict[str, dict] | None = None):
-        self.protocol = protocol
-        self.scenes = dict(scenes or {})
-        """scene file -> its contents, read by the runner (so a remote worker needs no copy of the scene files)."""
-        self.digest = protocol_digest
-        self.num_trials = num_trials
-        self._envs: dict[tuple, Any] = {}
-        self._methods: dict[str, tuple[Any, Any]] = {}
-        self.version = package_version()
-        self._old_threads = None
-        if threads:
-            import torch
-
-            self._old_threads = torch.get_num_threads()
-            torch.set_num_threads(int(threads))
-        self.host = host_facts()
-        """The facts of the host that runs the trials (:mod:`benchmarks.host`), copied into every record."""
-
-    def _env(self, method: Method):
-        import gymnasium as gym
-
-        import activegrasp_env  # noqa: F401  (registers the envs)
-
-        kwargs = self.protocol.env_kwargs(view_budget=method.view_budget(self.protocol.view_budget))
-        key = tuple(sorted((k, repr(v)) for k, v in kwargs.items()))
-        if key not in self._envs:
-            env_id = "ActiveGrasp-YCB-v0" if kwargs["object_set"] == "ycb" else "ActiveGrasp-Procedural-v0"
-            kwargs.pop("object_set")
-            self._envs[key] = gym.make(env_id, max_episode_steps=max(129, kwargs["view_budget"] + 1),
-                                       disable_env_checker=True, **kwargs)
-        return key, self._envs[key]
-
-    def _policies(self, method: Method):
-        from .methods import build
-
-        if method.name not in self._methods:
-            self._methods[method.name] = build(method)
-        return self._methods[method.name]
-
-    def close(self) -> None:
-        for env in self._envs.values():
-            with contextlib.suppress(Exception):
-                env.close()
-        self._envs.clear()
-        if self._old_threads is not None:  # matters when trials ran in the caller's process (workers=0)
-            import torch
-
-            torch.set_num_threads(self._old_threads)
-
-    def run(self, method: Method | dict, trial: Trial | dict) -> dict:
-        """One trial of one method -> its JSON-safe record."""
-        from activegrasp_env.observation import views_from_observation
-
-        method = method if isinstance(method, Method) else Method(**method)
-        trial = trial if isinstance(trial, Trial) else Trial(**trial)
-        t_start = time.perf_counter()
-        p = self.protocol
-        rec: dict[str, Any] = {
-            "protocol": p.name, "protocol_hash": self.digest, "protocol_trials": self.num_trials,
-            "method": method.name, "selector": method.selector, "grasp_policy": method.grasp,
-            "trial": trial.index, "scene": trial.scene, "scene_seed": trial.scene_seed, "target": trial.target,
-            "target_name": trial.target_name, "repeat": trial.repeat, "seed": trial.seed,
-            "view_budget": method.view_budget(p.view_budget),
-            "outcome": None, "reason": "", "executed_index": -1, "p_success": None,
-            "views": [], "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None,
-            "camera_path_length": 0.0, "sim_time": 0.0, "lift_height": 0.0,
-            "version": self.version, "renderer": p.renderer, "host_facts": self.host,
-            "error_stage": None, "traceback": None,
-        }
-        timings: dict[str, Any] = {"setup": 0.0, "reset": None, "select": [], "view_step": [],
-                                   "grasp_decision": None, "grasp_execution": None}
-        stage, env_key = "setup", None
-        try:
-            t = time.perf_counter()
-            env_key, env = self._env(method)
-            selector, policy = self._policies(method)
-            timings["setup"] = time.perf_counter() - t
-
-            stage = "reset"
-            t = time.perf_counter()
-            selector.reset(trial.seed)
-            scene = self.scenes.get(trial.scene_file, trial.scene_file)
-            obs, info = env.reset(seed=trial.seed, options={"scene": scene, "target": trial.target})
-            timings["reset"] = time.perf_counter() - t
-            if info["target_name"] != trial.target_name:
-                raise RuntimeError(f"scene {trial.scene_file} has {info['target_name']!r} at index {trial.target}, the "
-                                   f"protocol expected {trial.target_name!r} (scene file changed?)")
-            rec["num_reachable_candidates"] = int(info["num_reachable_candidates"])
-            rec["renderer"] = env.unwrapped.world_config.camera.renderer
-
-            while int(obs["views_left"]) > 0 and np.asarray(obs["candidate_mask"]).any():
-                stage = "select"
-                t = time.perf_counter()
-                idx = int(selector.select(obs))
-                timings["select"].append(time.perf_counter() - t)
-                stage = "view_step"
-                t = time.perf_counter()
-                obs, _, terminated, _, step = env.step((0, idx))
-                timings["view_step"].append(time.perf_counter() - t)
-                rec["views"].append(idx)
-                if not step.get("view_taken"):
-                    rec["view_rejections"].append([idx, str(step.get("view_rejected", ""))])
-                if terminated:  # not reached while views are left; kept for user envs
-                    break
-
-            stage = "grasp_decision"
-            t = time.perf_counter()
-            rows, prob = policy.predict(views_from_observation(obs), max_grasps=env.unwrapped.max_grasps, seed=trial.seed)
-            timings["grasp_decision"] = time.perf_counter() - t
-
-            stage = "grasp_execution"
-            t = time.perf_counter()
-            _, _, _, _, end = env.step((1, np.asarray(rows, dtype=np.float64)))
-            timings["grasp_execution"] = time.perf_counter() - t
-
-            k = int(end["executed_index"])
-            prob = np.asarray(prob, dtype=np.float64).reshape(-1)
-            rec.update(outcome=end["outcome"], reason=end["outcome_reason"], executed_index=k,
-                       p_success=float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None,
-                       views_taken=int(end["views_taken"]), camera_path_length=float(end["camera_path_length"]),
-                       sim_time=float(end["sim_time"]), lift_height=float(end["lift_height"]))
-        except Exception as e:  # recorded; the run goes on
-            rec.update(outcome="error", reason=f"{type(e).__name__}: {e}".splitlines()[0][:500], error_stage=stage,
-                       traceback=traceback.format_exc())
-            self._forget(env_key, method)
-        timings = {k: (round(v, 4) if isinstance(v, float) else [round(x, 4) for x in v] if isinstance(v, list) else v)
-                   for k, v in timings.items()}
-        rec["timings"] = timings
-        rec["wall_s"] = round(time.perf_counter() - t_start, 4)
-        return jsonable(rec)
-
-    def _forget(self, env_key, method: Method) -> None:
-        """After an error: rebuild the env and the method's policies before their next trial."""
-        env = self._envs.pop(env_key, None) if env_key is not None else None
-        if env is not None:
-            with contextlib.suppress(Exception):
-                env.close()
-        self._methods.pop(method.name, None)
-
-
-def _worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None,
-                 scenes: dict[str, dict]) -> None:
-    """A worker process: trials in, records out, until told to stop or the parent goes away."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
-    worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
-    try:
-        while True:
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                return
-            if msg is None:
-                return
-            method, trial = msg
-            try:
-                conn.send(worker.run(method, trial))
-            except (BrokenPipeError, OSError):
-                return
-    finally:
-        worker.close()
-
-
-# ---------------------------------------------------------------------------------------------------- backends
-Unit = tuple[Method, Trial]
-
-
-def _crash_record(unit: Unit, base: dict, why: str) -> dict:
-    method, trial = unit
-    rec = dict(base)
-    rec.update({"method": method.name, "selector": method.selector, "grasp_policy": method.grasp, "trial": trial.index,
-                "scene": trial.scene, "scene_seed": trial.scene_seed, "target": trial.target,
-                "target_name": trial.target_name, "repeat": trial.repeat, "seed": trial.seed,
-                "outcome": "error", "reason": why, "error_stage": "worker", "traceback": why,
-                "timings": {}, "wall_s": None})
-    return rec
-
-
-def _worker_args(ctx: dict) -> tuple:
-    return ctx["protocol"], ctx["digest"], ctx["num_trials"], ctx["threads"], ctx["scenes"]
-
-
-def _run_inline(units: list[Unit], ctx: dict) -> Iterator[dict]:
-    worker = TrialWorker(*_worker_args(ctx))
-    try:
-        for method, trial in units:
-            yield worker.run(method, trial)
-    finally:
-        worker.close()
-
-
-def _run_processes(units: list[Unit], ctx: dict, workers: int) -> Iterator[dict]:
-    """Spawned worker processes, one trial in flight per worker; a worker that dies has its trial recorded as
-    an error and is replaced."""
-    import multiprocessing as mp
-    from multiprocessing.connection import wait
-
-    mpc = mp.get_context("spawn")
-    todo: deque[Unit] = deque(units)
-    slots: list[dict] = []
-
-    def start() -> dict:
-        parent, child = mpc.Pipe()
-        proc = mpc.Process(target=_worker_main, args=(child, *_worker_args(ctx)), daemon=True,
-                           name="activegrasp-bench-worker")
-        proc.start()
-        child.close()
-        return {"proc": proc, "conn": parent, "unit": None}
-
-    try:
-        slots = [start() for _ in range(max(1, min(workers, len(units))))]
-        while todo or any(s["unit"] is not None for s in slots):
-            for s in slots:
-                if s["unit"] is None and todo:
-                    s["unit"] = todo.popleft()
-                    m, t = s["unit"]
-                    s["conn"].send((m.to_dict(), t.to_dict()))
-            busy = [s for s in slots if s["unit"] is not None]
-            ready = wait([s["conn"] for s in busy] + [s["proc"].sentinel for s in busy])
-            for i, s in enumerate(slots):
-                if s["unit"] is None or (s["conn"] not in ready and s["proc"].sentinel not in ready):
-                    continue
-                rec = None
-                with contextlib.suppress(EOFError, OSError):
-                    if s["conn"].poll():
-                        rec = s["conn"].recv()
-                if rec is not None:
-                    s["unit"] = None
-                    yield rec
-                    continue
-                s["proc"].join(timeout=5)
-                code = s["proc"].exitcode
-                unit, s["unit"] = s["unit"], None
-                yield _crash_record(unit, ctx["base"], f"WorkerDied: the worker process exited (code {code}) during "
-                                                       "the trial; a fresh worker takes the next trials")
-                with contextlib.suppress(Exception):
-                    s["conn"].close()
-                slots[i] = start()
-    finally:
-        for s in slots:
-            with contextlib.suppress(Exception):
-                s["conn"].send(None)
-        for s in slots:
-            s["proc"].join(timeout=10)
-            if s["proc"].is_alive():
-                s["proc"].terminate()
-                s["proc"].join(timeout=5)
-
-
-def import_ray():
-    """The ``ray`` module, or an ImportError saying how to install the extra."""
-    try:
-        import ray
-    except ImportError as e:
-        raise ImportError(f"--backend ray needs Ray, which is not installed: {RAY_INSTALL_HINT}") from e
-    return ray
-
-
-class _RayWorker:
-    """The Ray actor: one TrialWorker per actor (made a remote class in :func:`_run_ray`)."""
-
-    def __init__(self, protocol: Protocol, digest: str, num_trials: int, threads: int | None, scenes: dict):
-        self.worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
-
-    def run(self, method: dict, trial: dict) -> dict:
-        return self.worker.run(method, trial)
-
-
-@contextlib.contextmanager
-def _local_worker_niceness(value: str | None):
-    """A local Ray instance started here runs its workers at ``value`` (Ray's default, 15, starves the trials on a
-    machine doing other work: 137 s against 26 s for 2 quick trials on 2 busy cores). ``RAY_worker_niceness``
-    set by the user wins; None (a cluster address) changes nothing."""
-    key = "RAY_worker_niceness"
-    if value is None or key in os.environ:
-        yield
-        return
-    os.environ[key] = value
-    try:
-        yield
-    finally:
-        os.environ.pop(key, None)
-
-
-def _run_ray(units: list[Unit], ctx: dict, workers: int | None, address: str | None) -> Iterator[dict]:
-    """Ray actors (one CPU each), one trial in flight per actor; an actor that dies has its trial recorded as an
-    error and is replaced. Uses a Ray already initialised in this process, else ``ray.init(address=...)`` (a
-    local instance without ``--address``)."""
-    ray = import_ray()
-    started = False
-    if not ray.is_initialized():
-        kw: dict[str, Any] = {"address": address} if address else {"num_cpus": workers or 1}
-        with _local_worker_niceness(None if address else "0"):
-            ray.init(include_dashboard=False, logging_level="WARNING", **kw)
-        started = True
-    n = workers or max(1, int(ray.cluster_resources().get("CPU", 1)))
-    n = max(1, min(n, len(units)))
-    actor_cls = ray.remote(num_cpus=1, max_restarts=0)(_RayWorker)
-    args = _worker_args(ctx)
-    actors = [actor_cls.remote(*args) for _ in range(n)]
-    todo: deque[Unit] = deque(units)
-    flight: dict[Any, tuple[int, Unit]] = {}
-    try:
-        while todo or flight:
-            busy = {i for i, _ in flight.values()}
-            for i in range(n):
-                if i not in busy and todo:
-                    unit = todo.popleft()
-                    flight[actors[i].run.remote(unit[0].to_dict(), unit[1].to_dict())] = (i, unit)
-            done, _ = ray.wait(list(flight), num_returns=1)
-            for ref in done:
-                i, unit = flight.pop(ref)
-                try:
-                    yield ray.get(ref)
-                except ray.exceptions.RayActorError as e:
-                    yield _crash_record(unit, ctx["base"], f"WorkerDied: the Ray actor died during the trial ({e})")
-                    actors[i] = actor_cls.remote(*args)
-    finally:
-        for a in actors:
-            with contextlib.suppress(Exception):
-                ray.kill(a)
-        if started:
-            ray.shutdown()
-
-
-# -------------------------------------------------------------------------------------------------- results file
-class ResultsFile:
-    """``<out>/<protocol>.jsonl``, locked for one run at a time: read back (a partly written last line is cut
-    off), checked against the run, appended one flushed line per trial."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._lock = open(self.path.with_name(self.path.name + ".lock"), "a")
-        try:
-            import fcntl
-
-            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except ImportError:  # not on POSIX: no lock
-            pass
-        except OSError:
-            self._lock.close()
-            raise RunError(f"{self.path} is being written by another run (its lock {self._lock.name} is held)") from None
-        self.dropped_bytes = 0
-        self.records = self._read_and_repair()
-        self._fh = open(self.path, "a", encoding="utf-8")
-
-    def _read_and_repair(self) -> list[dict]:
-        if not self.path.exists():
-            return []
-        data = self.path.read_bytes()
-        end = data.rfind(b"\n") + 1
-        if end < len(data):  # a partly written last line (the run was killed while writing it)
-            self.dropped_bytes = len(data) - end
-            with open(self.path, "r+b") as f:
-                f.truncate(end)
-            data = data[:end]
-        records = []
-        for n, line in enumerate(data.decode("utf-8").splitlines(), 1):
-            if not line.strip():
-                continue
-            try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError as e:
-                raise RunError(f"{self.path}:{n} is not a JSON record ({e}); fix or remove that line") from None
-        return records
-
-    def append(self, rec: dict) -> None:
-        self._fh.write(json.dumps(rec, allow_nan=False) + "\n")
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-
-    def close(self) -> None:
-        self._fh.close()
-        self._lock.close()
-
-    def __enter__(self) -> "ResultsFile":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 # -------------------------------------------------------------------------------------------------------- run
@@ -486,34 +57,25 @@ class RunSummary:
         return self.ran / self.wall_s * 3600 if self.wall_s > 0 else float("nan")
 
 
-def latest_records(records: Iterable[dict]) -> dict[tuple[str, int], dict]:
-    """(method, trial) -> its last record (a retried error is replaced by the retry)."""
-    out: dict[tuple[str, int], dict] = {}
-    for r in records:
-        out[(r["method"], int(r["trial"]))] = r
-    return out
-
-
 def reusable_records(sources: Iterable[str | os.PathLike], version: str) -> dict[tuple[str, str], dict]:
     """(method, trial fingerprint) -> record, from other results files (or folders of them) of this package
     version; errors are left out. Records written before fingerprints were stored get theirs from the shipped
     protocol of their name, provided its hash still matches theirs (the protocol file is unchanged)."""
     files: list[Path] = []
     for src in sources:
-        p = Path(src)
-        if p.is_dir():
-            files += sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(".runs.jsonl"))
-        elif p.is_file():
-            files.append(p)
-        else:
+        if not Path(src).exists():
             raise RunError(f"--reuse {src}: no such results file or folder")
+        try:
+            files += results_files(src)
+        except RecordsError as e:
+            raise RunError(f"--reuse {src}: {e}") from None
     found: dict[tuple[str, str], dict] = {}
     hashes: dict[tuple[str, str], list[str] | None] = {}
     for f in files:
-        records = []
-        for line in f.read_text().splitlines():
-            with contextlib.suppress(json.JSONDecodeError):
-                records.append(json.loads(line))  # a partly written last line is skipped
+        try:
+            records = read_jsonl(f)
+        except RecordsError as e:
+            raise RunError(f"--reuse: {e}") from None
         for r in latest_records(records).values():
             if r.get("version") != version or r.get("outcome") in (None, "error"):
                 continue
@@ -578,7 +140,11 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         donors = kept
     path = Path(out) / f"{proto.name}.jsonl"
     t0 = time.perf_counter()
-    with ResultsFile(path) as results:
+    try:
+        results = ResultsFile(path)
+    except (ResultsLocked, RecordsError) as e:
+        raise RunError(str(e)) from None
+    with results:
         if results.dropped_bytes:
             print(f"{path}: dropped a partly written last line ({results.dropped_bytes} bytes); that trial runs again",
                   file=sys.stderr)
@@ -611,32 +177,27 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             units = left
         if limit is not None:
             units = units[:limit]
-        base = {"protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials), "version": version,
-                "host_facts": here,
-                "renderer": proto.renderer, "view_budget": None, "executed_index": -1, "p_success": None, "views": [],
-                "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None, "camera_path_length": 0.0,
-                "sim_time": 0.0, "lift_height": 0.0}
         scenes = {f: json.loads(Path(f).read_text()) for f in dict.fromkeys(t.scene_file for _, t in units)}
-        ctx = {"protocol": proto, "digest": digest, "num_trials": len(trials), "threads": threads, "base": base,
-               "scenes": scenes}
+        setup = WorkerSetup(proto, digest, len(trials), threads, scenes,
+                            RunContext(proto.name, digest, len(trials), version, proto.renderer, here))
         n_workers = workers if workers is not None else 1
         if backend == "ray":
-            stream = _run_ray(units, ctx, workers, address)
+            stream = run_ray(units, setup, workers, address)
         elif n_workers == 0:
-            stream = _run_inline(units, ctx)
+            stream = run_inline(units, setup)
         else:
-            stream = _run_processes(units, ctx, n_workers)
+            stream = run_processes(units, setup, n_workers)
         tally = _Tally([m.name for m in specs], latest.values())
         bar = _progress_bar(len(trials) * len(specs), skipped + reused, proto.name, progress)
         bar.set_postfix_str(tally.text(), refresh=False)
         n_used = n_workers if backend == "process" else (workers or 0)
         ran, finished = 0, False
         method_names = [m.name for m in specs]
-        sitting = _Sitting(path, proto.name)
+        sitting = SittingLog(path, proto.name)
         sitting.recover()  # a sitting killed before it could log itself (SIGKILL, end of a login session)
 
         def entry(interrupted: bool) -> dict:
-            return _run_entry(proto.name, method_names, ran, skipped, time.perf_counter() - t0, n_used, backend,
+            return sitting_entry(proto.name, method_names, ran, skipped, time.perf_counter() - t0, n_used, backend,
                               threads, reused, interrupted, here)
 
         try:
@@ -656,10 +217,10 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
                 stream.close()
             wall = time.perf_counter() - t0
             # Logged also when the sitting is interrupted (Ctrl-C), so its trials keep their wall time; a sitting
-            # killed outright is logged by the next one from its heartbeat (``_Sitting``).
-            sitting.log(_run_entry(proto.name, method_names, ran, skipped, wall, n_used, backend, threads, reused,
+            # killed outright is logged by the next one from its heartbeat (``SittingLog``).
+            sitting.log(sitting_entry(proto.name, method_names, ran, skipped, wall, n_used, backend, threads, reused,
                                    interrupted=not finished, host=here))
-    return RunSummary(path, _read_all(path), ran, skipped, wall, n_used, backend, reused)
+    return RunSummary(path, read_jsonl(path), ran, skipped, wall, n_used, backend, reused)
 
 
 def host_facts_for(threads: int | None) -> dict:
@@ -688,60 +249,6 @@ def _warn_other_hosts(path: Path, records: Iterable[dict], here: dict) -> None:
         print(f"{path}: {n} record(s) already there come from {len(other)} other or unrecorded host(s), not "
               f"bit-compatible with this one ({describe(here)}); the new trials run here and the table will mix "
               "hosts (the report lists them)", file=sys.stderr)
-
-
-def _read_all(path: Path) -> list[dict]:
-    return [json.loads(x) for x in path.read_text().splitlines() if x.strip()]
-
-
-def _run_entry(protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
-               threads, reused: int = 0, interrupted: bool = False, host: dict | None = None) -> dict:
-    """A sitting's line of ``<out>/<protocol>.runs.jsonl``: how long it took, on which machine."""
-    entry = {"protocol": protocol, "methods": methods, "ran": ran, "skipped": skipped, "reused": reused,
-             "wall_s": round(wall, 2),
-             "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
-             "backend": backend, "threads": threads, "host": platform.node(), "cpus": os.cpu_count(),
-             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version(), "host_facts": host}
-    if interrupted:
-        entry["interrupted"] = True
-    return entry
-
-
-class _Sitting:
-    """One line per sitting in ``<out>/<protocol>.runs.jsonl``, and a heartbeat for sittings that are killed.
-
-    While a sitting runs, ``<protocol>.sitting.json`` holds the line it would log if it stopped now (rewritten
-    atomically after each trial). A normal or interrupted (Ctrl-C) end logs the line and removes the heartbeat;
-    a SIGKILL leaves it behind, and the next sitting on the same results file (which holds its lock, so no other
-    run is writing) logs it as interrupted, up to its last finished trial."""
-
-    def __init__(self, results_path: Path, protocol: str):
-        self.runs = results_path.with_name(f"{protocol}.runs.jsonl")
-        self.heartbeat = results_path.with_name(f"{protocol}.sitting.json")
-
-    def recover(self) -> None:
-        if not self.heartbeat.exists():
-            return
-        try:
-            entry = json.loads(self.heartbeat.read_text())
-        except (OSError, ValueError):
-            entry = None  # unreadable (killed mid-write cannot happen with the rename, but a disk can fill)
-        if isinstance(entry, dict):
-            self._append({**entry, "interrupted": True, "recovered": True})
-        self.heartbeat.unlink(missing_ok=True)
-
-    def beat(self, entry: dict) -> None:
-        tmp = self.heartbeat.with_name(self.heartbeat.name + ".tmp")
-        tmp.write_text(json.dumps(entry))
-        os.replace(tmp, self.heartbeat)
-
-    def log(self, entry: dict) -> None:
-        self._append(entry)
-        self.heartbeat.unlink(missing_ok=True)
-
-    def _append(self, entry: dict) -> None:
-        with open(self.runs, "a") as f:
-            f.write(json.dumps(entry) + "\n")
 
 
 class _Tally:

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import argparse
 import itertools
-import json
-from pathlib import Path
 
 import numpy as np
+
+from .records import RecordsError, read_results
 
 
 def candidate_elevation_deg(index, num_candidates: int = 128, min_elevation_deg: float = 10.0) -> np.ndarray:
@@ -60,11 +60,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--num-candidates", type=int, default=d.num_candidates)
     ap.add_argument("--min-elevation-deg", type=float, default=d.min_elevation_deg)
     a = ap.parse_args(argv)
-    p = Path(a.results)
-    files = sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(".runs.jsonl")) if p.is_dir() else [p]
-    if not files:
-        raise SystemExit(f"{p}: no results JSONL file here (expected <protocol>.jsonl from activegrasp bench run)")
-    records = [json.loads(x) for f in files for x in f.read_text().splitlines() if x.strip()]
+    try:
+        records = read_results(a.results)
+    except RecordsError as e:
+        raise SystemExit(str(e)) from None
     print(view_statistics(records, a.num_candidates, a.min_elevation_deg), end="")
     return 0
 

@@ -1,11 +1,11 @@
-"""benchmarks.calibrate_ebm: the YCB trial plan, the object-held-out check, and one real trial (resumable)."""
+"""experiments.calibrate_ebm: the YCB trial plan, the object-held-out check, and one real trial (resumable)."""
 import json
 
 import numpy as np
 import pytest
 import torch
 
-from benchmarks import calibrate_ebm as cal
+from experiments.calibrate_ebm import calibrate_ebm as cal
 from policies.grasping.ebm.calibration import ece, probabilities
 
 

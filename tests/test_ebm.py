@@ -399,7 +399,7 @@ def test_ece_floor_of_a_calibrated_model_shrinks_with_the_sample():
 
 
 def test_energy_eval_speed_times_a_small_network_and_rejects_bad_sizes():
-    from benchmarks.energy_eval_speed import main, time_evaluation
+    from benchmarks.speed.energy_eval import main, time_evaluation
 
     assert 0 < time_evaluation(8, 16, threads=1, repeats=1, grasps=8) < 30
     with pytest.raises(SystemExit, match="expected CHANNELS/HIDDEN"):

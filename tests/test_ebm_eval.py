@@ -1,7 +1,7 @@
-"""benchmarks.ebm_eval's table (the paper's Tab. 3 layout) and the merging of per-model result files."""
+"""experiments.ebm_eval's table (the paper's Tab. 3 layout) and the merging of per-model result files."""
 import json
 
-from benchmarks import ebm_eval
+from experiments.ebm_eval import ebm_eval
 
 
 def _row(name, **kw):

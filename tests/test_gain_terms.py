@@ -1,8 +1,8 @@
-"""benchmarks.gain_terms: the rank correlation and the report it prints (the decision terms themselves run on
-the real map in ``python -m benchmarks.gain_terms``; the formula is tested in test_activegrasp_gain.py)."""
+"""experiments.gain_terms: the rank correlation and the report it prints (the decision terms themselves run on
+the real map in ``python -m experiments.gain_terms``; the formula is tested in test_activegrasp_gain.py)."""
 import numpy as np
 
-from benchmarks import gain_terms as gt
+from experiments.gain_terms import gain_terms as gt
 
 
 def test_spearman_is_a_rank_correlation():

@@ -1,9 +1,9 @@
-"""benchmarks.grasp_compare: policy specs (with Langevin schedules) and the tables it prints from a JSONL."""
+"""experiments.grasp_compare: policy specs (with Langevin schedules) and the tables it prints from a JSONL."""
 import json
 
 import pytest
 
-from benchmarks import grasp_compare as gc
+from experiments.grasp_compare import grasp_compare as gc
 
 
 def test_schedule_spec_parses_and_rejects_bad_text():

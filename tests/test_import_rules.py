@@ -1,7 +1,7 @@
 """The layering rules, checked over the whole tree (no exceptions):
 
 * ``policies/`` sees observations only: of ``activegrasp_env`` it may import the public, simulator-free API
-  (``types``, ``observation``, ``geometry``, ``threads``, ``point_sets``), and it never reaches into an env's simulator (``.world``,
+  (``activegrasp_env.SIMULATOR_FREE_MODULES``), and it never reaches into an env's simulator (``.world``,
   ``.views``) through ``unwrapped``.
 * Only ``activegrasp_env`` imports pybullet (``tests/`` may, to check the physics itself).
 """
@@ -12,9 +12,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import activegrasp_env
+
 ROOT = Path(__file__).resolve().parents[1]
-PUBLIC_API = {"activegrasp_env.types", "activegrasp_env.observation", "activegrasp_env.geometry", "activegrasp_env.threads",
-              "activegrasp_env.point_sets"}
+PUBLIC_API = {f"activegrasp_env.{m}" for m in activegrasp_env.SIMULATOR_FREE_MODULES}
+"""What policies may import of activegrasp_env: the package's own declaration of its simulator-free API."""
 SIMULATOR_ATTRIBUTES = {"world", "_world"}
 """Never read by a policy, on anything."""
 ENV_INTERNALS = {"views", "_views", "_obs", "_candidate_q"}
@@ -72,6 +74,42 @@ def test_importing_every_policy_module_loads_no_simulator():
     mods = sorted(
         ".".join(f.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__") for f in _sources("policies")
     )
+    code = (
+        "import importlib, sys\n"
+        f"for m in {mods!r}: importlib.import_module(m)\n"
+        "loaded = [m for m in sys.modules if m.startswith('pybullet') or m in ('activegrasp_env.world', 'activegrasp_env.env')]\n"
+        "assert not loaded, loaded\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=300)
+
+
+def test_the_package_never_imports_the_lab_notebook():
+    """``experiments/`` (studies) and ``tests/`` are not installed: nothing installed may import them."""
+    bad = [
+        f"{f.relative_to(ROOT)} imports {name}"
+        for f in _sources("activegrasp_env", "policies", "benchmarks", "assets")
+        for name in _imports(ast.parse(f.read_text()))
+        if name.split(".")[0] in ("experiments", "tests")
+    ]
+    assert not bad, "\n".join(bad)
+    setup = (ROOT / "setup.py").read_text()
+    assert "experiments" not in setup and "tests" not in setup, "setup.py must not package experiments/ or tests/"
+
+
+def test_every_benchmark_module_is_listed_in_the_package_map():
+    """``benchmarks/__init__.py`` lists every module of the benchmark and its speed scripts, one line each: a
+    newcomer reads the map, and a study that lands in benchmarks/ by mistake fails here."""
+    import benchmarks
+
+    listed = benchmarks.__doc__
+    missing = [str(f.relative_to(ROOT)) for f in _sources("benchmarks")
+               if f.name != "__init__.py" and f"``{f.relative_to(ROOT / 'benchmarks').with_suffix('').as_posix()}``" not in listed]
+    assert not missing, f"not in the map of benchmarks/__init__.py: {missing}"
+
+
+def test_the_simulator_free_api_loads_no_simulator():
+    """Every module ``activegrasp_env.SIMULATOR_FREE_MODULES`` declares imports without pybullet or the world."""
+    mods = [f"activegrasp_env.{m}" for m in activegrasp_env.SIMULATOR_FREE_MODULES]
     code = (
         "import importlib, sys\n"
         f"for m in {mods!r}: importlib.import_module(m)\n"

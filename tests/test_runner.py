@@ -23,7 +23,8 @@ from benchmarks.methods import MethodError, parse_method, parse_methods
 from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, parse_protocol, protocol_hash, trial_hashes,
                                  trial_list, trial_seed)
 from benchmarks.host import bits_key, record_bits_key
-from benchmarks.runner import WALL_KEYS, ResultsFile, RunError, host_facts_for, jsonable, run
+from benchmarks.records import WALL_KEYS, ResultsFile, ResultsLocked, jsonable
+from benchmarks.runner import RunError, host_facts_for, run
 from policies.grasping.base import GraspPolicy
 from policies.views.random import RandomViewSelector
 
@@ -261,8 +262,10 @@ def test_ray_backend_without_ray_says_how_to_install_it(tmp_path, monkeypatch):
 
 def test_results_file_lock_and_mixing(tmp_path):
     with ResultsFile(tmp_path / "quick.jsonl"):
-        with pytest.raises(RunError, match="being written by another run"):
+        with pytest.raises(ResultsLocked, match="being written by another run"):
             ResultsFile(tmp_path / "quick.jsonl")
+        with pytest.raises(RunError, match="being written by another run"):
+            run("quick", ["random+antipodal"], tmp_path, progress=False)
     (tmp_path / "quick.jsonl").write_text(json.dumps({"protocol": "quick", "protocol_hash": "0" * 16, "version": "0.1.0",
                                                       "method": "random+antipodal", "trial": 0, "outcome": "fail"}) + "\n")
     with pytest.raises(RunError, match="never mixed: use another --out"):
@@ -601,7 +604,7 @@ def test_report_wall_times_and_readme_block(tmp_path):
 
 
 def test_a_local_ray_instance_runs_its_workers_at_niceness_0(monkeypatch):
-    from benchmarks.runner import _local_worker_niceness
+    from benchmarks.backends import _local_worker_niceness
 
     monkeypatch.delenv("RAY_worker_niceness", raising=False)
     with _local_worker_niceness("0"):

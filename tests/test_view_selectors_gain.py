@@ -123,7 +123,7 @@ def test_importing_the_registry_loads_neither_torch_nor_the_map():
 
 
 def test_view_speed_specs_take_a_grasp_checkpoint_for_activegrasp_only(tmp_path):
-    from benchmarks.view_speed import build_selector
+    from benchmarks.speed.views import build_selector
 
     sel = build_selector(f"activegrasp={ROOT / 'assets' / 'models' / 'ebm_ycbcal.pt'}")
     assert sel.name == "activegrasp" and sel.config.checkpoint.endswith("ebm_ycbcal.pt")
@@ -260,7 +260,7 @@ def test_breyer_scores_128_candidates():
     obs = _observation(views, list(candidate_view_poses(CENTRE, ProtocolConfig(), np.random.default_rng(0))))
     sel = BreyerSelector()
     sel.score(obs)  # fuses the views
-    scores = sel.score(obs)  # (its speed is measured by benchmarks/view_speed.py, not here)
+    scores = sel.score(obs)  # (its speed is measured by benchmarks/speed/views.py, not here)
     assert scores.shape == (128,) and np.isfinite(scores).all() and scores.max() > 0
 
 

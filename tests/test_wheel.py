@@ -41,7 +41,7 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
                  "benchmarks/protocols/paper100.toml", "activegrasp_env/__init__.py"):
         assert must in names, must
     assert sum(n.startswith("activegrasp_assets/scenes/") and n.endswith(".json") for n in names) >= 100
-    assert not any(n.startswith(("tests/", "results/", "studies/")) for n in names)
+    assert not any(n.startswith(("tests/", "results/", "experiments/")) for n in names)
 
     venv = tmp_path / "fresh"
     _sh([sys.executable, "-m", "venv", "--without-pip", str(venv)], cwd=tmp_path)

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write_text
 from ..revision import code_revision
 from .candidates import CandidateConfig
 from .labelling import OUTCOMES, REASONS, LabelConfig
@@ -164,9 +165,7 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
 def _write_manifest(path: Path, manifest: dict, done: dict) -> dict:
     manifest["shards"] = {shard_name(j): done[j] for j in sorted(done)}
     manifest["totals"] = {k: sum(c[k] for c in done.values()) for k in ("scenes", "grasps", "successes")}
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(manifest, indent=1, sort_keys=True) + "\n")
     return manifest
 
 

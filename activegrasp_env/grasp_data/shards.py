@@ -30,11 +30,11 @@ from __future__ import annotations
 import io
 import os
 import zipfile
-from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 
+from ..files import atomic_path
 from .scene_record import SceneRecord
 
 SHARD_KEYS = ("scene_index", "seed", "scene_json", "target_name", "points", "view_poses", "num_views", "sdf_points",
@@ -70,16 +70,13 @@ def pack(records: Sequence[SceneRecord], first: int) -> dict[str, np.ndarray]:
 
 def write_shard(path: str | os.PathLike, arrays: dict[str, np.ndarray]) -> None:
     """Write a compressed shard atomically (temp file, then rename) with fixed zip timestamps."""
-    path = Path(path)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         for key in SHARD_KEYS:
             buf = io.BytesIO()
             np.lib.format.write_array(buf, np.ascontiguousarray(arrays[key]), allow_pickle=False)
             info = zipfile.ZipInfo(f"{key}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
             zf.writestr(info, buf.getvalue())
-    os.replace(tmp, path)
 
 
 def read_shard(path: str | os.PathLike) -> dict[str, np.ndarray]:

@@ -8,12 +8,12 @@ Modules: :mod:`.base` (spec, set interface, loading), :mod:`.ycb`, :mod:`.vhacd`
 """
 from __future__ import annotations
 
-import difflib
 
+from ..naming import did_you_mean
 from .base import ObjectSet, ObjectSpec, apply_dynamics, load_object
 from .primitives import PrimitiveObjectSet
 from .procedural import ProceduralObjectSet
-from .union import UnionObjectSet
+from .union_set import UnionObjectSet
 from .vhacd import VhacdParams, run_vhacd
 from .ycb import PAPER_OBJECTS, ROLLING_OBJECTS, YcbAssetsMissingError, YcbObjectSet
 
@@ -35,9 +35,7 @@ def get_object_set(name: str, **kwargs) -> ObjectSet:
     if name == "training":
         procedural = ProceduralObjectSet(kwargs.pop("list_path", None))
         return UnionObjectSet([procedural, PrimitiveObjectSet(**kwargs)], "training")
-    close = difflib.get_close_matches(str(name), OBJECT_SETS, n=1)
-    hint = f"; did you mean {close[0]!r}?" if close else ""
-    raise ValueError(f"unknown object set {name!r}{hint} valid: {list(OBJECT_SETS)}")
+    raise ValueError(f"unknown object set {name!r}{did_you_mean(str(name), OBJECT_SETS)}; valid: {list(OBJECT_SETS)}")
 
 
 __all__ = [

@@ -5,12 +5,13 @@ Every pybullet call passes ``physicsClientId``: several worlds may coexist in on
 from __future__ import annotations
 
 import abc
-import difflib
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 import pybullet as p
+
+from ..naming import did_you_mean
 
 
 @dataclass(frozen=True)
@@ -53,9 +54,8 @@ class ObjectSet(abc.ABC):
 
     def _check_name(self, name: str) -> None:
         if name not in self.names():
-            close = difflib.get_close_matches(name, self.names(), n=3)
-            hint = f"; did you mean {' or '.join(map(repr, close))}?" if close else ""
-            raise ValueError(f"unknown object {name!r} in set {self.name!r}{hint} valid names: {self.names()}")
+            raise ValueError(f"unknown object {name!r} in set {self.name!r}{did_you_mean(name, self.names(), n=3)}; "
+                             f"valid names: {self.names()}")
 
     def sample(self, rng: np.random.Generator, n: int, replace: bool = False) -> list[ObjectSpec]:
         """``n`` specs drawn uniformly with ``rng``: without replacement unless ``replace=True``."""

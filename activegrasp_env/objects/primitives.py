@@ -25,12 +25,12 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write_text
 from ..paths import cache_dir as default_cache_dir
 from .base import ObjectSet, ObjectSpec
 
@@ -348,18 +348,6 @@ def _hull(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return p, tri
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def make_shape(kind: str, rng: np.random.Generator):
     """Draw one object of ``kind``; returns the shape, centred on its centre of mass, and its checked
     ``trimesh.Trimesh``."""
@@ -397,7 +385,7 @@ def build_object(stem: str, seed: int, directory: str | os.PathLike) -> dict:
     inertia = np.asarray(mesh.moment_inertia) * mass / volume
     d.mkdir(parents=True, exist_ok=True)
     fc = "\n".join("f %d %d %d" % tuple(t) for t in shape.faces + 1)
-    _write_atomic(d / "visual.obj", f"# activegrasp primitives v{GENERATOR_VERSION} {stem}: true surface "
+    atomic_write_text(d / "visual.obj", f"# activegrasp primitives v{GENERATOR_VERSION} {stem}: true surface "
                                     f"(watertight)\n{_fmt(shape.vertices)}\n{fc}\n")
     lines, base, lo, hi = [f"# activegrasp primitives v{GENERATOR_VERSION} {stem}: convex pieces"], 1, [], []
     for k, pts in enumerate(shape.pieces):
@@ -405,10 +393,10 @@ def build_object(stem: str, seed: int, directory: str | os.PathLike) -> dict:
         lo.append(hv.min(0)); hi.append(hv.max(0))
         lines += [f"o piece_{k:03d}", _fmt(hv), "\n".join("f %d %d %d" % tuple(t) for t in ht + base)]
         base += len(hv)
-    _write_atomic(d / "collision.obj", "\n".join(lines) + "\n")
+    atomic_write_text(d / "collision.obj", "\n".join(lines) + "\n")
     extents = [round(float(x), 6) for x in np.max(hi, 0) - np.min(lo, 0)]
     ix = inertia
-    _write_atomic(d / "model.urdf", f"""<?xml version="1.0"?>
+    atomic_write_text(d / "model.urdf", f"""<?xml version="1.0"?>
 <!-- activegrasp primitives v{GENERATOR_VERSION}, {stem}: visual = true surface, collision = {len(shape.pieces)} convex
      piece(s). The link origin is the centre of mass; pybullet computes the inertia from the collision shape
      (the values below, of the true solid, are used only with URDF_USE_INERTIA_FROM_FILE). -->
@@ -437,7 +425,7 @@ def build_object(stem: str, seed: int, directory: str | os.PathLike) -> dict:
             "pieces": len(shape.pieces), "params": _rounded(shape.params)}
     if shape.opening is not None:
         meta["opening"] = {"center": _rounded(shape.opening[0]), "radius": round(float(shape.opening[1]), 6)}
-    _write_atomic(meta_path, json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    atomic_write_text(meta_path, json.dumps(meta, indent=1, sort_keys=True) + "\n")
     return meta
 
 

@@ -11,7 +11,6 @@ import dataclasses
 import hashlib
 import json
 import os
-import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ import numpy as np
 import pybullet as p
 
 from ..assets import sha256_file
+from ..files import atomic_write_text
 
 
 @dataclass(frozen=True)
@@ -115,19 +115,6 @@ def count_obj_groups(obj_path: str | os.PathLike) -> int:
         return sum(1 for line in f if line.startswith("o "))
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
-
-
 def _origin_of(elem: ET.Element | None) -> tuple[str, str]:
     origin = elem.find("origin") if elem is not None else None
     if origin is None:
@@ -197,7 +184,7 @@ def build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> di
     urdf = entry / f"{name}-{root_key}.urdf"
     text = _rewrite_urdf(root_p / f"{name}.urdf", name, src_obj.resolve(), collision.resolve())
     if not urdf.is_file() or urdf.read_text() != text:
-        _write_atomic(urdf, text)
+        atomic_write_text(urdf, text)
     meta = None
     if meta_path.is_file() and not built:
         with contextlib.suppress(ValueError, OSError):
@@ -206,7 +193,7 @@ def build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> di
         hulls = count_obj_groups(collision)
         meta = {"name": name, "hulls": hulls, "extents": _obj_extents(collision),
                 "vhacd": dataclasses.asdict(params), "source_sha256": sha256_file(src_obj)}
-        _write_atomic(meta_path, json.dumps(meta, indent=1))
+        atomic_write_text(meta_path, json.dumps(meta, indent=1))
     meta = dict(meta)
     meta["urdf"] = str(urdf)
     meta["built"] = built

@@ -1,5 +1,5 @@
-"""``activegrasp train rl``: a MaskablePPO view-selection agent (sb3-contrib) on :class:`ViewSelectionEnv`.
 
+"""``activegrasp train rl``: a MaskablePPO view-selection agent (sb3-contrib) on :class:`ViewSelectionEnv`.
 ::
 
     activegrasp train rl --env ActiveGrasp-Procedural-v0 --steps 20000 --workers 2 --out runs/rl_main
@@ -28,13 +28,14 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
-ENV_ALIASES = {
-    "ActiveGrasp-Procedural-v0": "procedural", "ActiveGrasp-ViewSelection-Procedural-v0": "procedural",
-    "ActiveGrasp-YCB-v0": "ycb", "ActiveGrasp-ViewSelection-YCB-v0": "ycb",
-}
+from activegrasp_env.files import atomic_path, atomic_write_text
+from activegrasp_env.ids import ENV_IDS, VIEW_SELECTION_ENV_IDS
+from activegrasp_env.naming import did_you_mean
+
+ENV_ALIASES = {**{v: k for k, v in ENV_IDS.items()}, **{v: k for k, v in VIEW_SELECTION_ENV_IDS.items()}}
 """--env values -> object set (the base env ids and the view-selection ids name the same thing)."""
 AGENT_FORMAT = "activegrasp-rl-agent/1"
 RESUMABLE = ("steps", "workers")
@@ -92,11 +93,8 @@ class RLTrainConfig:
 
     def __post_init__(self):
         if self.env not in ENV_ALIASES:
-            import difflib
-
-            close = difflib.get_close_matches(self.env, list(ENV_ALIASES), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ValueError(f"unknown env {self.env!r}{hint}; allowed: {sorted(ENV_ALIASES)}")
+            raise ValueError(f"unknown env {self.env!r}{did_you_mean(self.env, ENV_ALIASES)}; allowed: "
+                             f"{sorted(ENV_ALIASES)}")
         for name in ("steps", "workers", "num_objects", "image_size", "n_steps", "batch_size", "n_epochs",
                      "cnn_dim", "mlp_dim", "checkpoint_every", "torch_threads"):
             v = getattr(self, name)
@@ -208,16 +206,13 @@ def agent_metadata(cfg: RLTrainConfig, model, wall_s: float) -> dict:
 
 
 def _write_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def save_agent(run: Path, cfg: RLTrainConfig, model, wall_s: float, keep: bool = False) -> Path:
     """``agent.zip`` + ``agent.json`` (atomically); with ``keep`` also ``checkpoints/agent_<steps>.zip``."""
-    tmp = run / "agent.tmp.zip"
-    model.save(tmp)
-    os.replace(tmp, run / "agent.zip")
+    with atomic_path(run / "agent.zip", suffix=".zip") as tmp:
+        model.save(tmp)
     _write_json(run / "agent.json", agent_metadata(cfg, model, wall_s))
     if keep:
         (run / "checkpoints").mkdir(exist_ok=True)

@@ -37,6 +37,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from activegrasp_env.ids import env_id_for
 from activegrasp_env.observation import views_from_observation
 
 from ..grasping.base import GraspPolicy
@@ -409,10 +410,7 @@ def make_view_selection_env(object_set: str = "procedural", **kwargs) -> ViewSel
         from policies.grasping.registry import make_grasp_policy
 
         wrapper["grasp_policy"] = make_grasp_policy(wrapper["grasp_policy"])
-    ids = {"procedural": "ActiveGrasp-Procedural-v0", "ycb": "ActiveGrasp-YCB-v0"}
-    if object_set not in ids:
-        raise ValueError(f"object_set must be one of {sorted(ids)}, got {object_set!r}")
-    env = gym.make(f"activegrasp_env:{ids[object_set]}", **kwargs)  # gymnasium imports the package (registers the ids)
+    env = gym.make(f"activegrasp_env:{env_id_for(object_set)}", **kwargs)  # gymnasium imports the package (registers the ids)
     try:
         return ViewSelectionEnv(env, **wrapper)
     except Exception:

@@ -105,7 +105,7 @@ class ActiveGraspMeansSelector(ActiveGraspSelector):
     parameters grad_eta lives on. **Not the paper's form** (its lambda I runs over every parameter): on our maps
     that form ranks candidates by the opacity logits' uncertainty alone, 99.8 % of the gain, so the grasp model
     has no say; in this variant the grasp term is a third of the best candidate's gain and the choice differs in
-    7 of 8 decisions (``python -m benchmarks.gain_terms``, ``docs/view_selectors.md``)."""
+    7 of 8 decisions (``python -m experiments.gain_terms``, ``docs/view_selectors.md``)."""
 
     name = "activegrasp-means"
 

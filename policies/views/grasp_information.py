@@ -19,12 +19,13 @@ map's grasp points (held fixed), then one backward pass through p_S at those gra
 """
 from __future__ import annotations
 
-import difflib
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 import torch
+
+from activegrasp_env.naming import did_you_mean
 
 from ..grasping.ebm.losses import sigma_of
 from ..grasping.ebm.sampler import SamplerConfig, initial_grasps, langevin
@@ -51,7 +52,7 @@ class GainConfig:
     """The map parameters the lambda I term runs over: None for every one (the paper's form, the default), or
     a subset of ``PARAM_NAMES``. On our maps the opacity logits' term outweighs the grasp term by about six
     orders of magnitude (their precision is tiny where opacities saturate), so with every parameter the
-    ranking is the lambda term's alone and the grasp model has no say (``python -m benchmarks.gain_terms``,
+    ranking is the lambda term's alone and the grasp model has no say (``python -m experiments.gain_terms``,
     ``docs/views/activegrasp.md``); ``("means",)`` keeps lambda only where grad_eta lives."""
 
     def __post_init__(self) -> None:
@@ -62,9 +63,8 @@ class GainConfig:
                              f"got {self.lambda_parameters!r}")
         for name in self.lambda_parameters:
             if name not in PARAM_NAMES:
-                close = difflib.get_close_matches(str(name), PARAM_NAMES, n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                raise ValueError(f"lambda_parameters: unknown map parameter {name!r}{hint}; allowed: {list(PARAM_NAMES)}")
+                raise ValueError(f"lambda_parameters: unknown map parameter {name!r}"
+                                 f"{did_you_mean(str(name), PARAM_NAMES)}; allowed: {list(PARAM_NAMES)}")
 
 
 def model_points(gmap, cfg: PointsConfig, means: torch.Tensor) -> tuple[torch.Tensor, object]:

@@ -1,7 +1,8 @@
-"""A trained RL agent (``activegrasp train rl``) as a view selector: ``make_selector("rl:runs/rl_main")``.
+"""A trained RL agent (``activegrasp train rl``) as a view selector: ``make_selector("rl:runs/my_run")``.
 
-The benchmark runs it like any other selector, by name: ``activegrasp bench run --methods rl:runs/rl_main+ebm``.
-The path is a run directory (or its ``agent.zip``); the agent is rebuilt from ``agent.json`` (what it was
+The benchmark runs it like any other selector, by name: ``activegrasp bench run --methods rl:runs/my_run+ebm``;
+``rl:rl_main`` is the agent the project ships (``assets/models/rl_main``). The path is a run directory (or its
+``agent.zip``) or a shipped agent's name; the agent is rebuilt from ``agent.json`` (what it was
 trained on) and the tensors of ``agent.zip`` (read with ``weights_only=True``; the zip's pickled Python
 objects are never loaded). Each decision encodes the env observation exactly as the training wrapper did
 (:class:`~policies.rl.view_selection.ObservationEncoder`; the candidates' centre is recovered from the
@@ -13,7 +14,7 @@ Example::
 
     import gymnasium as gym, activegrasp_env
     from policies.views import make_selector
-    sel = make_selector("rl:runs/rl_main")
+    sel = make_selector("rl:rl_main")          # the shipped agent; or a run directory
     env = gym.make("ActiveGrasp-Procedural-v0")
     obs, _ = env.reset(seed=0)
     sel.reset(seed=0)
@@ -32,9 +33,36 @@ PREFIX = "rl:"
 """Selector names ``rl:<run dir or agent.zip>`` load a trained agent."""
 
 
-def agent_paths(path: str | Path) -> tuple[Path, Path]:
-    """(agent.zip, agent.json) of a run directory or a zip path; FileNotFoundError naming what is missing."""
+SHIPPED_AGENT = "rl_main"
+"""The agent the project ships (``assets/models/rl_main``): ``rl:rl_main``."""
+MOVED_AGENTS = {"results/rl_main": SHIPPED_AGENT}
+"""Deprecated in 0.2 (removed in 0.3): run directories that moved into the shipped assets."""
+
+
+def resolve_agent(path: str | Path) -> Path:
+    """The run directory (or zip) that ``rl:<path>`` names: the path itself when it exists, else a shipped agent
+    of that name (``assets/models/<name>``); the old ``results/rl_main`` maps to the shipped agent, with a
+    DeprecationWarning."""
+    import warnings
+
+    from activegrasp_assets import asset_path
+
     p = Path(path).expanduser()
+    if p.exists():
+        return p
+    key = Path(path).as_posix().rstrip("/")
+    if key in MOVED_AGENTS:
+        warnings.warn(f"rl:{key} is deprecated: the shipped agent moved to assets/models; name it "
+                      f"rl:{MOVED_AGENTS[key]}", DeprecationWarning, stacklevel=3)
+        return asset_path("models", MOVED_AGENTS[key])
+    shipped = asset_path("models", key)
+    return shipped if key and "/" not in key and shipped.is_dir() else p
+
+
+def agent_paths(path: str | Path) -> tuple[Path, Path]:
+    """(agent.zip, agent.json) of a run directory, a zip path or a shipped agent's name (:func:`resolve_agent`);
+    FileNotFoundError naming what is missing."""
+    p = resolve_agent(path)
     zip_path = p / "agent.zip" if p.is_dir() else p
     meta = zip_path.with_suffix(".json")
     for f in (zip_path, meta):

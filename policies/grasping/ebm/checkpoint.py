@@ -12,16 +12,16 @@ from pathlib import Path
 
 import torch
 
+from activegrasp_env.files import atomic_path
+
 FORMAT = "activegrasp-ebm-1"
 
 
 def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, network_config: dict, step: int, **extra) -> None:
     """Write atomically (temp file, then rename)."""
-    path = Path(path)
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    torch.save({"format": FORMAT, "model": model.state_dict(), "network_config": dict(network_config),
-                "step": int(step), **extra}, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        torch.save({"format": FORMAT, "model": model.state_dict(), "network_config": dict(network_config),
+                    "step": int(step), **extra}, tmp)
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict:

@@ -30,7 +30,7 @@ class GraspEnergyModel(nn.Module):
         """False: one energy only (E_S), trained on successes alone (the SE(3)-DiffusionFields ablation)."""
         self.calibration_temperature: float | None = None
         """If set, the temperature of the *reported* probabilities (:meth:`calibrated_log_probs`), fitted on
-        executed grasps (``benchmarks/calibrate_ebm.py``); the energy (sampling) keeps ``temperature``."""
+        executed grasps (``experiments/calibrate_ebm/calibrate_ebm.py``); the energy (sampling) keeps ``temperature``."""
 
     @property
     def temperature(self) -> torch.Tensor:

@@ -31,6 +31,18 @@ DEFAULT_CHECKPOINT = ASSETS / "ebm.pt"
 """The shipped checkpoint (see ``assets/models/MODEL_CARD.md``)."""
 
 
+def split_points(views: Sequence[RGBDView]) -> tuple[np.ndarray, np.ndarray]:
+    """World points (N, 3) of the target and of everything else, over all ``views`` (by the target masks)."""
+    tgt = np.concatenate([v.points_world(np.asarray(v.target_mask, bool)) for v in views])
+    bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
+    return tgt, bg
+
+
+def model_points(views: Sequence[RGBDView]) -> np.ndarray:
+    """The grasp model's input points (1024, 4) from views: the rule :meth:`EBMGraspPolicy.predict` uses."""
+    return model_input_points(*split_points(views))
+
+
 def load_model(path: str | os.PathLike = DEFAULT_CHECKPOINT) -> GraspEnergyModel:
     """A model with the checkpoint's network config and weights (``weights_only=True``), in eval mode."""
     state = read_checkpoint(path)
@@ -96,8 +108,7 @@ class EBMGraspPolicy(GraspPolicy):
             views = [views]
         if not views:
             return empty_grasps(max_grasps), np.full(max_grasps, np.nan)
-        tgt = np.concatenate([v.points_world(np.asarray(v.target_mask, bool)) for v in views])
-        bg = np.concatenate([v.points_world(~np.asarray(v.target_mask, bool)) for v in views])
+        tgt, bg = split_points(views)
         if len(tgt) == 0:
             return empty_grasps(max_grasps), np.full(max_grasps, np.nan)
         dense = None

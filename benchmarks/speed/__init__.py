@@ -1,0 +1,1 @@
+"""Speed and reachability scripts: ``activegrasp bench world|env|map|views|sampler|rl|reach|energy``."""
