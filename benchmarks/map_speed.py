@@ -205,18 +205,18 @@ def main(argv: list[str] | None = None) -> None:
     from activegrasp_env.config import WorldConfig
     from activegrasp_env.world import World
 
-    from policies.perception.gaussian_map import kernel
+    from policies.perception.gaussian_map import raster_numba
     from policies.perception.gaussian_map.config import MapConfig
 
     rss0 = _rss_mib()
     t = time.perf_counter()
-    warm = kernel.warm_up()
+    warm = raster_numba.warm_up()
     cfg = MapConfig()
     print(f"kernel warm-up (once per process): {warm:.2f} s; defaults: backend {cfg.render.backend}, train_width "
           f"{cfg.train.train_width}, steps/view {cfg.train.steps_per_view}, max Gaussians {cfg.train.max_gaussians}, "
           f"candidate_width {cfg.fisher.candidate_width}, precision_width {cfg.fisher.precision_width}; torch "
-          f"{torch.__version__}, {os.cpu_count()} CPUs, numba threads {kernel.numba.get_num_threads()} "
-          f"({kernel.numba.threading_layer()})")
+          f"{torch.__version__}, {os.cpu_count()} CPUs, numba threads {raster_numba.numba.get_num_threads()} "
+          f"({raster_numba.numba.threading_layer()})")
     world = World(WorldConfig(object_set="ycb", object_set_kwargs={"root": os.environ["ACTIVEGRASP_YCB_DIR"]}))
     try:
         names = [s.strip() for s in args.scenes.split(",") if s.strip()]

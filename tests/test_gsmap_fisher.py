@@ -26,7 +26,7 @@ def _scene(n: int, seed: int) -> GaussianMap:
 
 
 def _brute_force(g: GaussianMap, cams: Cameras, cfg: FisherConfig, rcfg: RenderConfig) -> list[dict]:
-    from policies.perception.gaussian_map.render import render
+    from policies.perception.gaussian_map.backend import render
 
     g = GaussianMap(**{k: v.detach().clone().requires_grad_(True) for k, v in g.params().items()})
     out = render(g, cams, rcfg)
@@ -94,7 +94,7 @@ def test_fisher_exact_with_cap_and_termination(backend):
     n = g.means.shape[0]
     k = CameraIntrinsics(12, 10, 20.0, 20.0, 5.5, 4.5)  # the optical axis hits the centre of pixel (5, 4)
     cams = Cameras.from_poses(np.eye(4), k, torch.float64)
-    from policies.perception.gaussian_map.render import iter_pairs
+    from policies.perception.gaussian_map.render_torch import iter_pairs
 
     ref = RenderConfig(backend="torch")
     (_, _, pr), = list(iter_pairs(g, cams, ref))

@@ -10,12 +10,13 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics
-from policies.perception.gaussian_map import kernel
+from policies.perception.gaussian_map import raster_numba
+from policies.perception.gaussian_map.backend import render
 from policies.perception.gaussian_map.cameras import Cameras
 from policies.perception.gaussian_map.config import FisherConfig, MapConfig, RenderConfig, TrainConfig
 from policies.perception.gaussian_map.fisher import fisher_diagonal
 from policies.perception.gaussian_map.gaussians import PARAM_NAMES, GaussianMap
-from policies.perception.gaussian_map.render import iter_pairs, render
+from policies.perception.gaussian_map.render_torch import iter_pairs
 from policies.perception.gaussian_map.synthetic import look_at, orbit_poses, render_scene
 from policies.perception.gaussian_map.train import GaussianMapper
 from test_gsmap_fisher import cap_stack_map
@@ -129,7 +130,7 @@ def test_kernel_batches_bands_and_threads():
     # one tall view: 4 interleaved row bands; 20 views: one band each
     one = _cams(torch.float64, 30, 50, n=1)
     many = _cams(torch.float64, 24, 18, n=20)
-    assert kernel.num_bands(1, 50) == 4 and kernel.num_bands(20, 18) == 1
+    assert raster_numba.num_bands(1, 50) == 4 and raster_numba.num_bands(20, 18) == 1
     for cams in (one, many):
         ref = render(g, cams, REF)
         a = render(g, cams, dataclasses.replace(KER, kernel_threads=1))
@@ -153,7 +154,7 @@ def test_kernel_batches_bands_and_threads():
 def test_kernel_visibility_mass_and_edge_cases():
     g = _map(200, 5)
     cams = _cams(torch.float64, 32, 24, n=2)
-    f = kernel.fisher_numba(g, cams, 1.0, 1.0, 0.0, KER)
+    f = raster_numba.fisher_numba(g, cams, 1.0, 1.0, 0.0, KER)
     # visibility = sum over pixels of the composited weights: summed over Gaussians it is the rendered alpha
     alpha = render(g, cams, REF).alpha
     torch.testing.assert_close(f["visibility"].sum(1), alpha.sum((1, 2)), rtol=1e-10, atol=1e-12)
@@ -193,9 +194,10 @@ def test_training_through_the_kernel_matches_reference():
 
 
 def test_warm_up_is_once_per_process_and_cached_to_disk():
-    kernel.warm_up()
-    assert kernel.warm_up() == 0.0  # already warm in this process
-    for fn in (kernel._k_items, kernel._k_forward, kernel._k_backward, kernel._k_fisher):
+    raster_numba.warm_up()
+    assert raster_numba.warm_up() == 0.0  # already warm in this process
+    rn = raster_numba
+    for fn in (rn._k_items, rn._k_forward, rn._k_backward, rn._k_fisher):
         assert fn.targetoptions.get("parallel") and fn.targetoptions.get("fastmath") is False
         assert type(fn._cache).__name__ != "NullCache", fn  # cache=True: machine code on disk
 

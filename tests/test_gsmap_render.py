@@ -9,10 +9,10 @@ import pytest
 import torch
 
 from activegrasp_env.types import CameraIntrinsics
+from policies.perception.gaussian_map.backend import render, render_view
 from policies.perception.gaussian_map.cameras import Cameras
 from policies.perception.gaussian_map.config import RenderConfig
 from policies.perception.gaussian_map.gaussians import SH_C0, GaussianMap
-from policies.perception.gaussian_map.render import render, render_view
 
 
 def _map(means, scales, opacities, colors, sem=None, dtype=torch.float64) -> GaussianMap:

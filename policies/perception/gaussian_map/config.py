@@ -29,8 +29,9 @@ class RenderConfig:
     """Memory bound of the torch backend: (pixel, Gaussian) pairs are processed in chunks of image rows holding
     at most about this many pairs (a chunk holds at least one row). The numba backend needs no chunking."""
     backend: str = "numba"
-    """"numba": the compiled CPU kernels of ``kernel.py`` (forward, backward, Fisher; all cores); "torch": the
-    pure-PyTorch reference implementation of ``render.py`` / ``fisher.py`` (same definition; the tests compare them)."""
+    """"numba": the compiled CPU kernels of ``raster_numba.py`` (forward, backward, Fisher; all cores); "torch": the
+    pure-PyTorch reference implementation of ``render_torch.py`` / ``fisher.py`` (same definition; the tests compare
+    them). ``backend.render`` and ``fisher.fisher_diagonal`` dispatch on it."""
     kernel_threads: int = 0
     """Threads of the numba kernels (0: all cores, numba's default). Results do not depend on it (bitwise)."""
 
@@ -60,10 +61,9 @@ class TrainConfig:
     new_view_depth_margin: float = 0.02
     """... as do pixels whose observed depth is in front of the rendered depth by more than this (metres)."""
     steps_per_view: int = 60
-    """Optimisation steps after each added view (the paper used 1000 on a GPU). 60 with the compiled kernel
-    (~19 ms a step at 5k Gaussians on one core): about 1.1-1.4 s per view on the shared 2-core machine, within
-    the 2 s goal with margin for load. 80 steps also fit on a quiet machine (1.75-1.9 s) but bought only PSNR
-    (+0.3-0.6 dB) and made the held-out target depth no better (docs/gaussian_map.md)."""
+    """Optimisation steps after each added view (the paper used 1000 on a GPU). 60 with the compiled kernel keeps
+    a map update within the 2 s per-view goal with margin for load; 80 steps bought only PSNR (+0.3-0.6 dB) and
+    made the held-out target depth no better (figures: docs/gaussian_map.md, ``python -m benchmarks.map_speed``)."""
     new_view_probability: float = 0.5
     """Probability that a step trains on the newest view (otherwise a uniformly drawn earlier/any view)."""
     lr_means: float = 5e-4
@@ -105,9 +105,9 @@ class TrainConfig:
     seed: int = 0
     """Seed of the map's own random generator (view sampling, splitting)."""
     num_threads: int = 1
-    """torch threads used during updates (restored afterwards). 1 by default: on the shared 2-core machine,
-    2 threads were 3-10x SLOWER whenever another process was busy (OpenMP spin-waiting), and about 1.3x
-    faster only when the machine was idle. Results were bitwise identical for 1 and 2 threads in our runs."""
+    """torch threads used during updates (restored afterwards). 1 by default: more threads made updates much
+    slower whenever another process was busy (OpenMP spin-waiting) and gained little on an idle machine
+    (figures: docs/gaussian_map.md). Results were bitwise identical for 1 and 2 threads in our runs."""
     deterministic: bool = True
     """Run updates under ``torch.use_deterministic_algorithms(True)`` (restored afterwards)."""
 

@@ -3,7 +3,7 @@
 J is the Jacobian of the rendered outputs of one camera (3 colour channels, expected depth, and
 optionally the target probability; every pixel) w.r.t. the Gaussian parameters; W holds the channel
 weights of ``FisherConfig``. The Fisher is computed analytically per (pixel, Gaussian) pair from the
-compositing quantities of ``render.py``; since each Gaussian appears at most once in a pixel's
+compositing quantities of ``render_torch.py``; since each Gaussian appears at most once in a pixel's
 list, the pair derivative IS d(out_p)/d(theta_i), and squaring and summing over pixels is exact
 (no stochastic estimator). See ``docs/gaussian_map.md`` for the derivation.
 
@@ -29,7 +29,7 @@ from activegrasp_env.types import CameraIntrinsics, RGBDView
 from .cameras import Cameras, scaled_intrinsics
 from .config import FisherConfig, RenderConfig
 from .gaussians import PARAM_NAMES, SH_C0, GaussianMap
-from .render import iter_pairs
+from .render_torch import iter_pairs
 
 
 def fisher_diagonal(
@@ -46,7 +46,7 @@ def fisher_diagonal(
     ``render_cfg.backend`` picks the compiled kernel ("numba", default) or the pure-PyTorch reference ("torch").
     """
     if render_cfg.backend == "numba":
-        from .kernel import fisher_numba
+        from .raster_numba import fisher_numba
 
         with torch_threads(cfg.num_threads):
             f = fisher_numba(gmap, cams, cfg.w_rgb, cfg.w_depth, cfg.w_semantic, render_cfg)

@@ -11,7 +11,7 @@ from activegrasp_env.types import RGBDView
 from .cameras import Cameras, check_view
 from .config import RenderConfig
 from .gaussians import GaussianMap
-from .render import render
+from .backend import render
 
 
 @torch.no_grad()

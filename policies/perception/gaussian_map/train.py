@@ -15,7 +15,8 @@ from activegrasp_env.types import CameraIntrinsics, RGBDView
 from .cameras import Cameras, check_view, resample_view
 from .config import MapConfig
 from .gaussians import GaussianMap, gaussians_from_view
-from .render import RenderOutput, render
+from .backend import render
+from .render_output import RenderOutput
 
 
 class _Adam:
@@ -104,7 +105,7 @@ class GaussianMapper:
     def __init__(self, config: MapConfig = MapConfig(), dtype: torch.dtype = torch.float32):
         self.config = config
         if config.render.backend == "numba":
-            from .kernel import warm_up
+            from .raster_numba import warm_up
 
             warm_up()  # once per process: loads the compiled kernels (compiles them on a machine's first run)
         self.dtype = dtype

@@ -1,9 +1,9 @@
 """Compiled CPU kernels (numba) of the rasteriser: forward pass, backward pass and the exact Fisher diagonal.
 
-The kernels implement exactly the definition of ``render.py`` (which stays the reference the tests
-compare against): the same projection (computed by ``render.project`` in torch, so autograd handles
+The kernels implement exactly the definition of ``render_torch.py`` (which stays the reference the tests
+compare against): the same projection (computed by ``projection.project`` in torch, so autograd handles
 the chain rule from screen space to the map parameters), the same visible items, bounding boxes and
-depth order (``render._visible_items``), the 1/255 skip (``q > 2 ln(o / alpha_min)``), the 0.99 cap,
+depth order (``render_torch._visible_items``), the 1/255 skip (``q > 2 ln(o / alpha_min)``), the 0.99 cap,
 the 3DGS early-termination rule (a Gaussian whose inclusion would drop T below ``transmittance_min``
 is not composited, nor is anything behind it) and the depth convention (un-normalised expected
 camera-frame z). Only the arithmetic differs: transmittance is a running float64 product instead of
@@ -44,7 +44,7 @@ Design
   ``d loss / d alpha_k = S_k T_k - (G . out - sum_{j<=k} S_j w_j) / (1 - alpha_k)`` with ``S_k = G . f_k``.
   It returns gradients with respect to the screen-space quantities (u, v, Vu, Vv, z per (view,
   Gaussian); opacity, colour, target probability per Gaussian); ``_Rasterize`` is a
-  ``torch.autograd.Function``, and torch autograd chains them through ``render.project``, so the
+  ``torch.autograd.Function``, and torch autograd chains them through ``projection.project``, so the
   trainer's ``loss.backward()`` works unchanged.
 * Fisher: pass 1 composites the per-pixel totals ``C_b`` (5 channels), pass 2 recomposites and uses
   ``R_k = C_b - sum_{j<=k} f_j w_j``. The world-frame diagonal of the means is accumulated as a
@@ -53,10 +53,10 @@ Design
   below), ``RenderConfig.kernel_threads`` threads (0: all cores).
 * Compilation: every kernel is ``@njit(parallel=True, cache=True, fastmath=False)`` (the per-view
   helpers are plain ``@njit(cache=True)``); the machine code is cached on disk (``__pycache__`` next to
-  this file, or ``$NUMBA_CACHE_DIR``), so only the first process on a machine compiles (about 40 s
-  on 2 cores). ``warm_up()`` loads (or compiles) every kernel by running it on a tiny scene;
-  ``GaussianMapper`` calls it once per process at construction (about 0.4-1 s from the cache), so
-  neither compilation nor cache loading lands in a decision.
+  this file, or ``$NUMBA_CACHE_DIR``), so only the first process on a machine compiles.
+  ``warm_up()`` loads (or compiles) every kernel by running it on a tiny scene; ``GaussianMapper``
+  calls it once per process at construction, so neither compilation nor cache loading lands in a
+  decision.
 """
 from __future__ import annotations
 
@@ -71,18 +71,20 @@ import torch
 from numba import njit, prange
 
 if "NUMBA_THREADING_LAYER" not in os.environ:
-    # numba's own thread pool. With the OpenMP layer, a parallel region on the shared 2-core machine cost up to
-    # ~40 ms of launch overhead while other processes were busy (0.6 ms with workqueue; measured on a 1-view
-    # kernel whose serial run takes 0.35 ms). workqueue must not be entered from two Python threads at once.
+    # numba's own thread pool. With the OpenMP layer, launching a parallel region can cost far more than a
+    # small kernel's work while other processes keep the cores busy (figures: docs/gaussian_map.md).
+    # workqueue must not be entered from two Python threads at once.
     numba.config.THREADING_LAYER = "workqueue"
 
 from .cameras import Cameras
 from .config import RenderConfig
 from .gaussians import SH_C0, GaussianMap
+from .projection import check_map, project
+from .render_output import RenderOutput
 
 _JIT = dict(parallel=True, cache=True, fastmath=False, nogil=True)
 _BANDS_TARGET = 4
-"""Units per call are about max(V, 4): one view is split into 4 interleaved row bands (2 per core here)."""
+"""Units per call are about max(V, 4): one view is split into 4 interleaved row bands."""
 
 
 def num_bands(num_views: int, height: int) -> int:
@@ -101,7 +103,7 @@ def _argsort_positive(x):
     """Stable argsort of non-negative finite float64 values (LSD radix sort on their bit patterns, 8-bit digits).
 
     For non-negative IEEE doubles the bit pattern read as an unsigned integer is monotonic in the value, so
-    the order is exactly that of a stable comparison sort (numba's own sort was ~10x slower here).
+    the order is exactly that of a stable comparison sort (and it is faster than numba's own sort).
     """
     n = len(x)
     keys = x.view(np.uint64)
@@ -129,7 +131,7 @@ _SER = dict(cache=True, fastmath=False, nogil=True)
 
 @njit(**_SER)
 def _kbox(opac, amin):
-    """Per Gaussian, the q bound of its pixel box: 2 ln(max(o / alpha_min, 1)) (as ``render._visible_items``)."""
+    """Per Gaussian, the q bound of its pixel box: 2 ln(max(o / alpha_min, 1)) (as ``render_torch._visible_items``)."""
     k = np.zeros(len(opac))
     for g in range(len(opac)):
         r = opac[g] / amin
@@ -266,7 +268,7 @@ def _alloc_items(nv, count, ccount, rcount):
 def _k_items(nv, n, H, W, u, v, vu, vv, z, opac, feat, near, amin, eps):
     """Visible (view, Gaussian) items sorted per view by camera z (stable), with their pixel boxes and data.
 
-    Exactly ``render._visible_items``: visible iff z > near, o >= alpha_min, finite (u, v) and a non-empty
+    Exactly ``render_torch._visible_items``: visible iff z > near, o >= alpha_min, finite (u, v) and a non-empty
     box; the box is that of the ellipse q <= 2 ln(max(o / alpha_min, 1)), widened by ``eps`` px and clipped.
     """
     kbox = _kbox(opac, amin)
@@ -640,7 +642,7 @@ def _k_fisher(nv, H, W, nb, view_start, box, data, cstart, cq, ce, rstart, rq, r
 
 # ----------------------------------------------------------------------------------------------- glue
 class Raster:
-    """Visible items of a batch (exactly as ``render._visible_items``) in the kernels' layout."""
+    """Visible items of a batch (exactly as ``render_torch._visible_items``) in the kernels' layout."""
 
     def __init__(self, proj, opacity: torch.Tensor, feat: np.ndarray, cams: Cameras, cfg: RenderConfig):
         vn, n = proj.z.shape
@@ -726,10 +728,8 @@ class _Rasterize(torch.autograd.Function):
         return (*per_flat, g_gauss[:, 0].contiguous(), g_gauss[:, 1:4].contiguous(), g_gauss[:, 4].contiguous(), None)
 
 
-def render_numba(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig):
-    """``render.render`` computed by the compiled kernels (differentiable through ``_Rasterize``)."""
-    from .render import RenderOutput, check_map, project
-
+def render_numba(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig) -> RenderOutput:
+    """``backend.render`` computed by the compiled kernels (differentiable through ``_Rasterize``)."""
     check_map(gmap)
     vn, h, w = len(cams), cams.height, cams.width
     proj = project(gmap.means, gmap.log_scales, cams, cfg)
@@ -755,8 +755,6 @@ def fisher_numba(gmap: GaussianMap, cams: Cameras, w_rgb: float, w_depth: float,
 
     Returns tensors of shape (V, N, 3) (means, sh0) and (V, N) (the others), in the map's dtype.
     """
-    from .render import check_map, project
-
     check_map(gmap)
     dtype = gmap.dtype
     vn, n = len(cams), len(gmap)

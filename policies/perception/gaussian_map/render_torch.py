@@ -24,70 +24,22 @@ The renderer, exactly as implemented (the Fisher module differentiates this defi
 Memory is bounded by processing image rows (over all views in the batch) in chunks of at most
 ``RenderConfig.max_pairs_per_chunk`` pairs.
 
-This module is the reference implementation (``RenderConfig(backend="torch")``); the default backend
-is the compiled kernel of ``kernel.py`` (same definition; tests compare the two).
+This module is the reference implementation (``RenderConfig(backend="torch")``): the projection is that of
+``projection.py``; the default backend is the compiled kernels of ``raster_numba.py`` (same definition; tests
+compare the two); ``backend.render`` picks one.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import torch
-
-from activegrasp_env.types import CameraIntrinsics
 
 from .cameras import Cameras
 from .config import RenderConfig
 from .gaussians import SH_C0, GaussianMap
-
-
-@dataclass
-class Projection:
-    """Per (view, Gaussian) projected quantities, each (V, N)."""
-
-    x: torch.Tensor
-    y: torch.Tensor
-    z: torch.Tensor
-    u: torch.Tensor
-    v: torch.Tensor
-    var_u: torch.Tensor
-    var_v: torch.Tensor
-
-
-@dataclass
-class RenderOutput:
-    """Rendered images of a batch of V views."""
-
-    rgb: torch.Tensor
-    """(V, H, W, 3) composited colour (no background colour)."""
-    depth: torch.Tensor
-    """(V, H, W) expected depth sum_k w_k z_k (metres; not normalised by alpha)."""
-    semantic: torch.Tensor
-    """(V, H, W) composited target probability sum_k w_k p_k."""
-    alpha: torch.Tensor
-    """(V, H, W) accumulated alpha sum_k w_k."""
-    median_depth: torch.Tensor
-    """(V, H, W) z of the Gaussian at which transmittance crosses 0.5 (inf if it never does); not differentiable."""
-
-    def normalized_depth(self, min_alpha: float = 0.5) -> torch.Tensor:
-        """(V, H, W) depth / alpha where alpha >= min_alpha, inf elsewhere."""
-        d = self.depth / self.alpha.clamp_min(1e-12)
-        return torch.where(self.alpha >= min_alpha, d, torch.full_like(d, math.inf))
-
-
-def project(means: torch.Tensor, log_scales: torch.Tensor, cams: Cameras, cfg: RenderConfig) -> Projection:
-    """Camera-frame positions, pixel centres and 2D variances of all Gaussians in all views."""
-    pose = cams.world_from_cam.to(means.dtype)
-    r, t = pose[:, :3, :3], pose[:, :3, 3]
-    pc = torch.einsum("vji,vnj->vni", r, means[None] - t[:, None])
-    x, y, z = pc.unbind(-1)
-    zs = z.clamp_min(cfg.near)  # culled below near anyway; avoids division blow-up
-    fx, fy = cams.fx.to(means.dtype)[:, None], cams.fy.to(means.dtype)[:, None]
-    u = fx * x / zs + cams.cx.to(means.dtype)[:, None]
-    v = fy * y / zs + cams.cy.to(means.dtype)[:, None]
-    a = torch.exp(2.0 * log_scales)[None] / zs**2
-    return Projection(x, y, z, u, v, fx**2 * a + cfg.dilation_px2, fy**2 * a + cfg.dilation_px2)
+from .projection import Projection, check_map, project
+from .render_output import RenderOutput
 
 
 @dataclass
@@ -256,26 +208,6 @@ def iter_pairs(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig):
         yield proj, flat, _chunk_pairs(items, r0, r1, flat, opacity, cams, cfg)
 
 
-def check_map(gmap: GaussianMap) -> None:
-    """Raise ValueError if any map parameter is NaN or infinite."""
-    for k, t in gmap.params().items():
-        if not torch.isfinite(t.detach()).all():
-            raise ValueError(f"Gaussian map parameter {k} contains NaN or inf")
-
-
-def render(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig()) -> RenderOutput:
-    """Render colour, expected depth, target probability and alpha of ``gmap`` in every camera of ``cams``.
-
-    ``cfg.backend`` picks the implementation: "numba" (default; the compiled kernels of ``kernel.py``) or
-    "torch" (this module's pure-PyTorch reference). Both are differentiable and compute the same definition.
-    """
-    if cfg.backend == "numba":
-        from .kernel import render_numba
-
-        return render_numba(gmap, cams, cfg)
-    return render_reference(gmap, cams, cfg)
-
-
 def render_reference(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = RenderConfig()) -> RenderOutput:
     """The pure-PyTorch reference renderer (whatever ``cfg.backend`` says)."""
     dtype = gmap.dtype
@@ -299,10 +231,3 @@ def render_reference(gmap: GaussianMap, cams: Cameras, cfg: RenderConfig = Rende
     return RenderOutput(
         rgb.reshape(vn, h, w, 3), dep.reshape(vn, h, w), sem.reshape(vn, h, w), acc.reshape(vn, h, w), med.reshape(vn, h, w)
     )
-
-
-def render_view(
-    gmap: GaussianMap, pose: np.ndarray, intrinsics: CameraIntrinsics, cfg: RenderConfig = RenderConfig()
-) -> RenderOutput:
-    """Render one camera (world-from-camera ``pose``, OpenCV convention); outputs keep a leading V=1 axis."""
-    return render(gmap, Cameras.from_poses(pose, intrinsics, gmap.dtype), cfg)
