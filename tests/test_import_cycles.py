@@ -177,7 +177,7 @@ def test_the_graph_sees_function_level_and_relative_imports():
     assert f"{gm}.backend" in g[f"{gm}.train"]  # top level, relative
     assert f"{gm}.raster_numba" in g[f"{gm}.train"]  # inside GaussianMapper.__init__
     assert f"{gm}.points" in g[f"{gm}.fidelity"]  # inside functions
-    assert f"{gm}.train" in g["benchmarks.map_speed"]  # absolute, inside a function
+    assert f"{gm}.train" in g["benchmarks.speed.map"]  # absolute, inside a function
 
 
 def test_a_cycle_is_found_and_printed(tmp_path):
