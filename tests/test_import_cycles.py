@@ -14,7 +14,7 @@ from collections import deque
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("activegrasp_env", "policies", "benchmarks")
+PACKAGES = ("activegrasp_env", "policies", "benchmarks", "experiments", "assets")
 
 
 def _modules(root: Path, packages: tuple[str, ...]) -> dict[str, Path]:
