@@ -3,7 +3,7 @@
     activegrasp bench report results/                      # every <protocol>.jsonl in results/
     activegrasp bench report results/ --out report/        # where the .md, .csv and .png files go
     activegrasp bench report a/ b/ --leaderboard LEADERBOARD.md
-    activegrasp bench report results/paper100 --readme README.md   # the tables into README's marked block
+    activegrasp bench report results/paper100 --doc    # the tables into docs/results.md's marked block (RESULTS_DOC)
 
 Per method, the paper's Tab. 1 layout: Success, Drop, Fail, Invalid, SR (with its 95 % Wilson score interval)
 and ECE (15 equal-width bins, over the executed grasps that carry a predicted success probability; Invalid
@@ -465,7 +465,9 @@ def _host_key(run: dict) -> str:
 
 
 README_MARK = "<!-- bench-report:{} -->", "<!-- /bench-report:{} -->"
-"""Markers around the generated tables of a protocol in a Markdown file (``--readme``)."""
+"""Markers around the generated tables of a protocol in a Markdown file (``--doc``)."""
+RESULTS_DOC = "docs/results.md"
+"""The page whose marked blocks hold the committed result tables: where ``--doc`` without a path writes."""
 
 
 def splice(path: str | Path, protocol: str, text: str) -> None:
@@ -500,7 +502,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: <first results folder>/report)")
     ap.add_argument("--leaderboard", default=None, help="merge the folders into this Markdown leaderboard file")
     ap.add_argument("--no-plots", action="store_true")
-    ap.add_argument("--readme", default=None, help="also put each protocol's tables into this Markdown file, between "
+    ap.add_argument("--doc", "--readme", dest="readme", nargs="?", const=RESULTS_DOC, default=None, help="also put each "
+                    f"protocol's tables into this Markdown file (no path: {RESULTS_DOC}), between "
                     "its '<!-- bench-report:PROTOCOL -->' and '<!-- /bench-report:PROTOCOL -->' lines")
     a = ap.parse_args(argv)
     try:

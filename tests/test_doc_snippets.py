@@ -30,7 +30,8 @@ BLOCKS = [b for doc in DOCS for b in _blocks(doc)]
 
 
 def test_the_docs_have_the_examples_this_test_runs():
-    assert len([b for b in BLOCKS if b[0] == "README.md"]) >= 5 and len(BLOCKS) >= 10
+    # the README: the env, a grasp policy and a view selector of your own; the rest live in docs/*.md
+    assert len([b for b in BLOCKS if b[0] == "README.md"]) >= 3 and len(BLOCKS) >= 10
 
 
 @pytest.mark.slow

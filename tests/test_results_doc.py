@@ -1,0 +1,45 @@
+"""The generated result tables of docs/results.md: `activegrasp bench report ... --doc` writes them there, and the
+committed blocks are what the committed records give. The README's leaderboard headline quotes rows of them."""
+from __future__ import annotations
+
+import re
+import shutil
+from pathlib import Path
+
+from benchmarks import report as rp
+
+ROOT = Path(__file__).resolve().parents[1]
+PROTOCOLS = ("paper100", "paper400")  # the committed result folders under results/
+
+
+def test_doc_without_a_path_targets_the_results_page(tmp_path, monkeypatch):
+    doc = tmp_path / rp.RESULTS_DOC
+    doc.parent.mkdir(parents=True)
+    doc.write_text("# r\n\n<!-- bench-report:paper100 -->\nold\n<!-- /bench-report:paper100 -->\n")
+    monkeypatch.chdir(tmp_path)
+    assert rp.main([str(ROOT / "results" / "paper100"), "--out", str(tmp_path / "out"), "--no-plots", "--doc"]) == 0
+    text = doc.read_text()
+    assert "old" not in text and "**paper100** (protocol hash" in text
+
+
+def test_the_committed_result_blocks_are_up_to_date(tmp_path):
+    assert rp.RESULTS_DOC == "docs/results.md"
+    committed = (ROOT / rp.RESULTS_DOC).read_text()
+    for proto in PROTOCOLS:
+        assert committed.count(rp.README_MARK[0].format(proto)) == 1 == committed.count(rp.README_MARK[1].format(proto))
+    copy = tmp_path / "results.md"
+    shutil.copy(ROOT / rp.RESULTS_DOC, copy)
+    folders = [str(ROOT / "results" / p) for p in PROTOCOLS]
+    assert rp.main([*folders, "--out", str(tmp_path / "out"), "--no-plots", "--doc", str(copy)]) == 0
+    assert copy.read_text() == committed, (f"{rp.RESULTS_DOC} is out of date: rerun `activegrasp bench report "
+                                           "results/paper100 results/paper400 --doc`")
+
+
+def test_the_readme_headline_quotes_the_generated_rows():
+    readme = (ROOT / "README.md").read_text()
+    assert "bench-report:" not in readme  # the generated blocks live in docs/results.md only
+    rows = [line for line in readme.splitlines() if re.match(r"\| \S+ \| \d+ \| \d+ \| .* % \|", line)]
+    assert len(rows) >= 3
+    results = (ROOT / rp.RESULTS_DOC).read_text().splitlines()
+    for row in rows:
+        assert row in results, f"README row not in {rp.RESULTS_DOC}: {row}"
