@@ -12,7 +12,7 @@ class CameraConfig:
     """The wrist RGB-D camera."""
 
     width: int = 256
-    """Image width in pixels (>= 256). 256 was chosen by measurement: see README, "World speed"."""
+    """Image width in pixels (>= 256). 256 was chosen by measurement: see docs/speed.md, "World speed"."""
     height: int = 256
     """Image height in pixels (>= 256)."""
     fov_y_deg: float = 60.0

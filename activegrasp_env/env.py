@@ -4,7 +4,7 @@ reset -> the two fixed initial views; up to ``view_budget`` view actions (an ind
 views); then a grasp action (a ranked, NaN-padded list of grasps), which terminates the episode. A view
 action once the budget is spent also terminates it, as Invalid (reward 0): every action inside
 ``action_space`` is legal, so an episode lasts at most ``view_budget + 1`` steps.
-See the README for the observation and action tables and the ``info`` keys.
+See docs/env.md for the observation and action tables and the ``info`` keys.
 """
 from __future__ import annotations
 

@@ -66,7 +66,7 @@ def observation_space(
     workspace: tuple[np.ndarray, np.ndarray] | None = None,
     candidate_radius: float = 0.5,
 ) -> spaces.Dict:
-    """The flat Dict observation space of the ActiveGrasp envs (fixed shapes, finite bounds; see the README table).
+    """The flat Dict observation space of the ActiveGrasp envs (fixed shapes, finite bounds; docs/env.md has the table).
 
     ``camera_poses`` hold where the camera actually was (anywhere the arm reaches: each coordinate within
     ``ARM_REACH`` of the base); ``candidate_poses`` lie within ``candidate_radius`` of the target-centroid

@@ -110,7 +110,7 @@ def trials(setting: str, n: int, seed: int, names: list[str]):
 
 
 ENVS = {"ycb": ("ActiveGrasp-YCB-v0", {}), "training": ("ActiveGrasp-Procedural-v0", {"object_set": "training"})}
-"""``--env`` choices: the YCB test objects (the default, what the README reports), or the training object set
+"""``--env`` choices: the YCB test objects (the default, what docs/ebm.md reports), or the training object set
 (procedural + primitives), whose held-out objects (``--objects val:DATASET``) are a validation set that touches
 no YCB object, for choosing settings before they are measured on YCB."""
 

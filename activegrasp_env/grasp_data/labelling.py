@@ -8,7 +8,7 @@ Two executors share the world's planning and classification code (:mod:`activegr
   collision-free), then the hand is placed at the grasp pose directly (the approach was just checked to
   touch nothing), the objects other than the target are held static (they still block the fingers and
   support the target, but the solver no longer works on the whole pile), and the hold is shortened.
-  :func:`agreement` measures how often it gives the full sequence's label; the README reports it.
+  :func:`agreement` measures how often it gives the full sequence's label; docs/grasp_data.md reports it.
 
 Every label comes with a reason class (:data:`REASONS`).
 """
