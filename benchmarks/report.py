@@ -502,8 +502,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: <first results folder>/report)")
     ap.add_argument("--leaderboard", default=None, help="merge the folders into this Markdown leaderboard file")
     ap.add_argument("--no-plots", action="store_true")
-    ap.add_argument("--doc", "--readme", dest="readme", nargs="?", const=RESULTS_DOC, default=None, help="also put each "
-                    f"protocol's tables into this Markdown file (no path: {RESULTS_DOC}), between "
+    ap.add_argument("--doc", "--readme", dest="readme", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
+                    help=f"also put each protocol's tables into this Markdown file (no path: {RESULTS_DOC}), between "
                     "its '<!-- bench-report:PROTOCOL -->' and '<!-- /bench-report:PROTOCOL -->' lines")
     a = ap.parse_args(argv)
     try:
