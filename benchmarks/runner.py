@@ -12,6 +12,10 @@ the ``spawn`` context (``--workers N``, default 1; ``--workers 0`` runs trials i
 its envs and policies once and reuses them. ``--backend ray`` spreads the same work over Ray actors (the
 optional extra: ``pip install "activegrasp[ray]"``). The record's fields and the whole workflow are in
 ``docs/benchmark.md``.
+
+This module decides what runs (the units not yet recorded, reuse from other protocols, the sittings log); a trial
+itself is :class:`benchmarks.trial_worker.TrialWorker`, where it runs is :mod:`benchmarks.backends`, and the
+results file is :mod:`benchmarks.records`.
 """
 from __future__ import annotations
 
