@@ -1,6 +1,8 @@
-"""The Python examples of the README and docs/*.md run as written, each alone in a fresh process (a block may
-not lean on names an earlier block defined). A block right after a line ``<!-- doc-example: <why>, not run -->``
-(an outline of an interface, or an example that needs a generated dataset) is skipped."""
+"""The code blocks of the README and docs/*.md run as written, each alone in a fresh process and an empty folder
+(a block may not lean on names an earlier block defined): the Python blocks with the venv's Python, the shell
+blocks with ``bash -e`` and the venv's console scripts on the PATH. A block right after a line
+``<!-- doc-example: <why>, not run -->`` is skipped: an outline of an interface, an example that needs a generated
+dataset, or a long job (hours of training or benchmark) that the line says is checked by hand."""
 from __future__ import annotations
 
 import os
@@ -15,10 +17,10 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ("README.md", *sorted(f"docs/{p.name}" for p in (ROOT / "docs").glob("*.md")))
 
 
-def _blocks(doc: str) -> list[tuple[str, int, str]]:
+def _blocks(doc: str, lang: str = "python") -> list[tuple[str, int, str]]:
     text = (ROOT / doc).read_text()
     out = []
-    for m in re.finditer(r"^```python\n(.*?)^```$", text, flags=re.S | re.M):
+    for m in re.finditer(rf"^```{lang}\n(.*?)^```$", text, flags=re.S | re.M):
         before = text[: m.start()].rstrip().rsplit("\n", 1)[-1]
         if before.startswith("<!-- doc-example:") and before.endswith("not run -->"):
             continue  # an outline of an interface, or an example that needs data, marked as such where it stands
@@ -27,6 +29,7 @@ def _blocks(doc: str) -> list[tuple[str, int, str]]:
 
 
 BLOCKS = [b for doc in DOCS for b in _blocks(doc)]
+SHELL_BLOCKS = [b for doc in DOCS for lang in ("bash", "sh", "shell", "console") for b in _blocks(doc, lang)]
 
 
 def test_the_docs_have_the_examples_this_test_runs():
@@ -43,4 +46,19 @@ def test_a_doc_example_runs_alone(doc, line, code, tmp_path, request):
     script.write_text(code)
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     p = subprocess.run([sys.executable, script.name], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert p.returncode == 0, f"{doc}:{line} failed\n{code}\n--- stderr ---\n{p.stderr[-3000:]}"
+
+
+def test_the_docs_have_the_shell_examples_this_test_runs():
+    # the quick protocol and its report (docs/benchmark.md); the long jobs are marked where they stand
+    assert any("--protocol quick" in code for _, _, code in SHELL_BLOCKS)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("doc,line,code", SHELL_BLOCKS, ids=[f"{d}:{n}" for d, n, _ in SHELL_BLOCKS])
+def test_a_shell_example_runs_alone(doc, line, code, tmp_path):
+    env = {**os.environ, "PYTHONPATH": str(ROOT),
+           "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ.get("PATH", "")])}
+    p = subprocess.run(["bash", "-e", "-o", "pipefail", "-c", code], cwd=tmp_path, env=env, capture_output=True,
+                       text=True, timeout=900)
     assert p.returncode == 0, f"{doc}:{line} failed\n{code}\n--- stderr ---\n{p.stderr[-3000:]}"
