@@ -10,7 +10,8 @@ name                  class                                               module
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
 ``activegrasp``       ``ActiveGraspSelector``                             ``policies.views.activegrasp``
 ``activegrasp-means`` ``ActiveGraspMeansSelector`` (lambda on the means)  ``policies.views.activegrasp``
-``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent)
+``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent;
+                                                                          ``rl:rl_main``: the shipped one)
 ====================  ==================================================  ==========================================
 
 A researcher adds a selector in one file and either registers it (``register_selector("mine", MySelector)``)
