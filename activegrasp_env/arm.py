@@ -74,10 +74,11 @@ class PandaArm(HandDriver):
         """Teleport the arm to a configuration and hold it there (no simulation)."""
         for j in range(ARM_JOINTS):
             p.resetJointState(self.body, j, float(q[j]), 0.0, physicsClientId=self.client)
-        self._hold(q)
+        self.hold(q)
         self.reset_fingers(width)
 
-    def _hold(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+    def hold(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
+        """Command the arm's joint motors to hold ``q`` (at velocity ``qd``, default 0); kept as :attr:`hold_command`."""
         self.hold_command = (np.array(q, dtype=np.float64), None if qd is None else np.array(qd, dtype=np.float64))
         p.setJointMotorControlArray(
             self.body,
@@ -172,7 +173,7 @@ class PandaArm(HandDriver):
                 q = waypoints[k] + np.clip(a, 0, 1) * (waypoints[k + 1] - waypoints[k])
             else:
                 q = waypoints[0]
-            self._hold(q)
+            self.hold(q)
             step()
             if watch and i % 4 == 0:
                 for b in watch:

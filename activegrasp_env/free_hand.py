@@ -41,7 +41,7 @@ class FreeHand(HandDriver):
         pos, q = matrix_to_pose(T)
         p.resetBasePositionAndOrientation(self.body, pos.tolist(), q.tolist(), physicsClientId=self.client)
         p.resetBaseVelocity(self.body, [0, 0, 0], [0, 0, 0], physicsClientId=self.client)
-        self._drive(T)
+        self.drive(T)
 
     def park(self) -> None:
         """Move the hand out of the way (2 m above the table)."""
@@ -49,7 +49,7 @@ class FreeHand(HandDriver):
         T[:3, 3] = self.PARK
         self.teleport(T)
 
-    def _drive(self, T: np.ndarray, q: np.ndarray | None = None) -> None:
+    def drive(self, T: np.ndarray, q: np.ndarray | None = None) -> None:
         """Hold the hand at ``T``; ``q``, if given, is ``T``'s rotation as a quaternion (saves converting it)."""
         pos, q = (T[:3, 3], q) if q is not None else matrix_to_pose(T)
         self.drive_target = np.array(T, dtype=np.float64)
@@ -64,7 +64,7 @@ class FreeHand(HandDriver):
         q = matrix_to_pose(T)[1]  # the orientation is the goal's all along
         for i in range(1, n + 1):
             T[:3, 3] = start[:3, 3] + (goal[:3, 3] - start[:3, 3]) * (i / n)
-            self._drive(T, q)
+            self.drive(T, q)
             step()
         for _ in range(12):
             step()

@@ -15,11 +15,13 @@ The sequence, top to bottom:
    Fail (never touched). If the executed motion deviated from its plan (the hand ended the approach or the
    lift away from the planned pose), the physics never judged the planned grasp: the trial is Invalid
    with the reason, never Fail or Drop.
+
+The world is used only through :class:`~activegrasp_env.world_api.GraspingWorld`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 import pybullet as p
@@ -28,6 +30,9 @@ from .config import GraspConfig, TableConfig
 from .geometry import invert, matrix_to_quat, pose_matrix
 from .hand_driver import HAND_FROM_GRASP, MAX_WIDTH, HandDriver
 from .types import Grasp, GraspResult, Outcome, grasp_array
+
+if TYPE_CHECKING:
+    from .world_api import GraspingWorld
 
 GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
 
@@ -133,7 +138,7 @@ def flipped(g: Grasp) -> Grasp:
     return Grasp(np.asarray(g.position, dtype=np.float64).copy(), matrix_to_quat(T[:3, :3]), g.width)
 
 
-def plan_grasp(world, g: Grasp) -> GraspPlan | str:
+def plan_grasp(world: GraspingWorld, g: Grasp) -> GraspPlan | str:
     """Plan a validated grasp: a :class:`GraspPlan`, or why it is infeasible.
 
     With ``GraspConfig.try_flipped`` the grasp turned by 180 degrees about its approach axis (the same
@@ -147,7 +152,7 @@ def plan_grasp(world, g: Grasp) -> GraspPlan | str:
     return other if isinstance(other, GraspPlan) else f"{plan}; flipped by 180 degrees: {other}"
 
 
-def _plan_one(world, g: Grasp) -> GraspPlan | str:
+def _plan_one(world: GraspingWorld, g: Grasp) -> GraspPlan | str:
     cfg = world.config.grasp
     pre, hand_goal = grasp_hand_poses(g, cfg)
     top = lift_pose(hand_goal, cfg)
@@ -169,7 +174,7 @@ def _plan_one(world, g: Grasp) -> GraspPlan | str:
     return reasons[0] + more
 
 
-def _plan_arm_from(world, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> GraspPlan | str:
+def _plan_arm_from(world: GraspingWorld, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> GraspPlan | str:
     """The arm's whole grasp motion through one grasp configuration, or why it is infeasible."""
     arm = world.arm
     hit = arm.collisions(q_grasp, world.obstacles, width=width)[0]
@@ -195,7 +200,7 @@ def _plan_arm_from(world, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.nd
     return GraspPlan(pre, hand_goal, top, width, transit=transit, approach=approach, lift_path=lift)
 
 
-def _check_hand_sweeps(world, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> str:
+def _check_hand_sweeps(world: GraspingWorld, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> str:
     """Free hand: '' when the approach (every 1 cm) and the lift (ignoring the target) are collision-free."""
     hand = world.hand
     others = [b for b in world.obstacles if b != world.target_id]
@@ -219,12 +224,12 @@ def _check_hand_sweeps(world, pre: np.ndarray, hand_goal: np.ndarray, top: np.nd
         hand.park()
 
 
-def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
+def execute_plan(world: GraspingWorld, plan: GraspPlan) -> tuple[Outcome, dict]:
     """Carry out a feasible plan and classify the outcome; details include the reason for every outcome."""
     cfg, dt, gripper = world.config.grasp, world.config.time_step, world.hand_driver
     details: dict = {}
     if world.arm is not None:
-        rep = world.arm.follow(plan.transit, world._step1, dt, watch=world.body_ids)
+        rep = world.arm.follow(plan.transit, world.step, dt, watch=world.body_ids)
         if rep.disturbed:
             details["transit"] = "the arm touched the scene on the way to the pre-grasp"
     else:
@@ -233,7 +238,7 @@ def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
     watch = ContactWatch(world.client, gripper, world.target_id)
 
     def stepw() -> None:
-        world._step1()
+        world.step()
         watch.check()
 
     z0 = p.getBasePositionAndOrientation(world.target_id, physicsClientId=world.client)[0][2]
@@ -251,7 +256,7 @@ def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
     return outcome, details
 
 
-def _move(world, goal: np.ndarray, path: np.ndarray | None, step: Callable[[], None]) -> None:
+def _move(world: GraspingWorld, goal: np.ndarray, path: np.ndarray | None, step: Callable[[], None]) -> None:
     """Straight hand motion at the grasp speed: along the planned joint path (arm) or the constraint (hand)."""
     speed = world.config.grasp.approach_speed
     if path is None:

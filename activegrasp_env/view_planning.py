@@ -2,15 +2,20 @@
 
 A turn of the camera about its optical axis changes only how the image is rotated, not what it sees, so
 the roll of a requested pose is free: :func:`plan_views` tries ``MotionConfig.view_roll_samples`` rolls
-(0 first) and reports the pose and roll it reached.
+(0 first) and reports the pose and roll it reached. The world is used only through
+:class:`~activegrasp_env.world_api.ViewPlanningWorld`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .camera import validate_pose
+
+if TYPE_CHECKING:
+    from .world_api import ViewPlanningWorld
 
 
 @dataclass
@@ -44,7 +49,7 @@ def rolled(world_from_camera: np.ndarray, roll: float) -> np.ndarray:
     return world_from_camera @ Rz
 
 
-def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True, nearest_roll: bool = False) -> ViewPlan:
+def plan_views(world: ViewPlanningWorld, camera_poses: np.ndarray, free_roll: bool = True, nearest_roll: bool = False) -> ViewPlan:
     """Batched IK and final-configuration collision checks (arm and camera housing) for (N, 4, 4) camera poses.
 
     With ``free_roll`` the roll about each pose's optical axis is free: ``MotionConfig.view_roll_samples``
@@ -52,7 +57,7 @@ def plan_views(world, camera_poses: np.ndarray, free_roll: bool = True, nearest_
     ``nearest_roll`` every roll is solved and the collision-free one whose configuration is nearest the
     arm's current one (sum of absolute joint changes) is taken: shorter motions, for a single move.
     """
-    arm = world._require_arm()
+    arm = world.require_arm()
     poses = np.asarray(camera_poses, dtype=np.float64).reshape(-1, 4, 4)
     for i, T in enumerate(poses):
         validate_pose(T, f"camera pose {i}")

@@ -19,7 +19,7 @@ from .free_hand import FreeHand
 from .geometry import invert, pose_matrix
 from .grasp_execution import GraspPlan, as_grasps, execute_plan, is_padding, make_result, plan_grasp, validate_grasp
 from .kinematics import HOME_Q, PandaKinematics
-from .objects import ObjectSet, get_object_set, load_object
+from .objects import ObjectSet, ObjectSpec, get_object_set, load_object
 from .scene import Scene, SceneObject
 from .scene_generation import generate_scene, single_object_scene
 from .snapshots import WorldState, restore_state, save_state
@@ -62,11 +62,12 @@ class World:
         self.body_labels: dict[int, str] = {}
         """How collision reasons name each body: 'the table', 'object 3 (banana)'."""
         self.sim_time = 0.0
-        self._build()
+        self.build()
 
     # -- construction ---------------------------------------------------------------------------------------
-    def _build(self) -> None:
-        """Reset the simulation to an empty table with the gripper at home."""
+    def build(self) -> None:
+        """Reset the simulation to an empty table with the gripper at home (no scene loaded; bumps
+        :attr:`build_count`, which ends the validity of every saved state)."""
         if self.camera.config.renderer == "egl" and self._builds_on_client >= EGL_BUILDS_PER_CLIENT:
             self._reconnect()
         self._builds_on_client += 1
@@ -100,6 +101,11 @@ class World:
         self.sim_time = 0.0
         self._build_count += 1
 
+    @property
+    def build_count(self) -> int:
+        """How many times the simulation was built (:meth:`build`): a saved state belongs to one build."""
+        return self._build_count
+
     def _reconnect(self) -> None:
         """A fresh physics client (and EGL plugin) for this world; see :data:`EGL_BUILDS_PER_CLIENT`."""
         self.camera.close()
@@ -110,20 +116,24 @@ class World:
 
     def _load_objects(self, objs: Sequence[SceneObject]) -> None:
         for o in objs:
-            spec = self._spec(o.name, o.scale)
-            b = self._load(spec, o.position, o.orientation)
+            spec = self.object_spec(o.name, o.scale)
+            b = self.load_body(spec, o.position, o.orientation)
             p.resetBasePositionAndOrientation(b, o.position, o.orientation, physicsClientId=self.client)
             self.body_labels[b] = f"object {len(self.body_ids)} ({o.name})"
             self.body_ids.append(b)
 
-    def _load(self, spec, position, orientation) -> int:
+    def load_body(self, spec: ObjectSpec, position: Sequence[float], orientation: Sequence[float]) -> int:
+        """Load an object into the simulation at a pose (xyz, quaternion xyzw), never sleeping; its body id.
+
+        The body is not part of the scene (:attr:`body_ids`) until a scene that holds it is loaded."""
         b = load_object(self.client, spec, position, orientation)
         # Sleeping (deactivation) timers are not part of PyBullet's saved state: with sleeping on,
         # a restored state would not continue exactly as the original did.
         p.changeDynamics(b, -1, activationState=p.ACTIVATION_STATE_DISABLE_SLEEPING, physicsClientId=self.client)
         return b
 
-    def _spec(self, name: str, scale: float):
+    def object_spec(self, name: str, scale: float) -> ObjectSpec:
+        """The spec of object ``name`` of this world's object set, at ``scale``."""
         spec = self.objects.spec(name)
         if abs(spec.scale - scale) > 1e-12:
             from dataclasses import replace
@@ -136,17 +146,21 @@ class World:
         """Build the given scene into a fresh simulation (the identical state every time)."""
         if scene.object_set != self.objects.name:
             raise ValueError(f"scene uses object set {scene.object_set!r} but this world has {self.objects.name!r}")
-        self._build()
+        self.build()
         self._load_objects(scene.objects)
         self.scene = scene
 
     def generate_scene(self, seed: int | np.random.Generator) -> Scene:
         """Drop objects one after another into the region, settle, replace strays; load and return the scene."""
-        return generate_scene(self, seed)
+        scene = generate_scene(self, seed)
+        self.load_scene(scene)
+        return scene
 
     def single_object_scene(self, name: str, xy: Sequence[float] = (0.5, 0.0), yaw: float = 0.0, upright: bool = True) -> Scene:
         """Place one object (resting in its URDF orientation turned by ``yaw``) on the table, settle and load it."""
-        return single_object_scene(self, name, xy, yaw, upright)
+        scene = single_object_scene(self, name, xy, yaw, upright)
+        self.load_scene(scene)
+        return scene
 
     def reset(self, seed: int, target: int | None = None) -> Scene:
         """Generate (from ``seed``) and load a clutter scene; ``target`` overrides the seeded target index."""
@@ -178,14 +192,10 @@ class World:
         return (np.array(lo) + np.array(hi)) / 2
 
     def step(self, n: int = 1) -> None:
-        """Advance the physics by n fixed time steps."""
+        """Advance the physics by n fixed time steps (``step`` itself is the one-step callback motions take)."""
         for _ in range(n):
             p.stepSimulation(physicsClientId=self.client)
         self.sim_time += n * self.config.time_step
-
-    def _step1(self) -> None:
-        p.stepSimulation(physicsClientId=self.client)
-        self.sim_time += self.config.time_step
 
     # -- camera -----------------------------------------------------------------------------------------------
     def render(self, world_from_camera: np.ndarray) -> RGBDView:
@@ -202,7 +212,8 @@ class World:
         return self.render(self.camera_pose())
 
     # -- arm motion -------------------------------------------------------------------------------------------
-    def _require_arm(self) -> PandaArm:
+    def require_arm(self) -> PandaArm:
+        """The arm; RuntimeError for a world with a free-floating hand."""
         if self.arm is None:
             raise RuntimeError("this world has a free-floating hand (gripper='free_hand'): there is no arm to move")
         return self.arm
@@ -218,7 +229,7 @@ class World:
 
     def plan_transit(self, q_goal: np.ndarray) -> tuple[np.ndarray | None, str]:
         """A collision-checked joint-space path from the current configuration to ``q_goal`` (direct, or through home)."""
-        arm = self._require_arm()
+        arm = self.require_arm()
         q_goal = np.asarray(q_goal, dtype=np.float64).reshape(7)
         if not np.all(np.isfinite(q_goal)) or not self.kin.within_limits(q_goal)[0]:
             return None, "goal configuration is not finite or outside the joint limits"
@@ -237,7 +248,7 @@ class World:
         path, why = self.plan_transit(q_goal)
         if path is None:
             return MotionReport(False, why)
-        return self.arm.follow(path, self._step1, self.config.time_step, watch=self.body_ids)
+        return self.arm.follow(path, self.step, self.config.time_step, watch=self.body_ids)
 
     def move_camera_to(self, world_from_camera: np.ndarray, free_roll: bool = True, nearest_roll: bool = False) -> MotionReport:
         """Move the arm so the wrist camera reaches a world-from-camera pose (refused if unreachable or colliding).

@@ -141,3 +141,14 @@ def top_down_grasp(world, dz: float = 0.02, wide: bool = False):
     R = np.stack([x, y, z], axis=1)
     centre = np.array([*pts[:, :2].mean(axis=0), pts[:, 2].max() - dz])
     return Grasp(centre, matrix_to_quat(R), 0.08)
+
+
+def protocol_members(proto: type) -> set[str]:
+    """Names a Protocol of ``activegrasp_env.world_api`` declares: attributes, properties, methods (inherited too)."""
+    names: set[str] = set()
+    for cls in proto.__mro__:
+        if cls.__module__ != "activegrasp_env.world_api":
+            continue
+        names |= set(cls.__dict__.get("__annotations__", {}))
+        names |= {n for n, v in cls.__dict__.items() if not n.startswith("_") and (callable(v) or isinstance(v, property))}
+    return names

@@ -251,7 +251,7 @@ def test_model_inputs_match_the_maps_points(ycb_dir):
         for seed in (0,):
             scene = world.reset(seed)
             o = scene.objects[scene.target]
-            spec = world._spec(o.name, o.scale)
+            spec = world.object_spec(o.name, o.scale)
             mesh = body_mesh(world.client, world.target_id, spec.urdf_path, spec.scale)
             c = mesh.bounds.mean(0)
             views = [world.render(look_at(c + np.array([0.35 * np.cos(a), 0.35 * np.sin(a), 0.3]), c)) for a in (0.3, 2.4, 4.5)]

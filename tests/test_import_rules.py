@@ -4,6 +4,8 @@
   (``types``, ``observation``, ``geometry``, ``threads``, ``point_sets``), and it never reaches into an env's simulator (``.world``,
   ``.views``) through ``unwrapped``.
 * Only ``activegrasp_env`` imports pybullet (``tests/`` may, to check the physics itself).
+* Only ``world.py`` reads a world's private members: World's helper modules take their world as a Protocol of
+  ``activegrasp_env.world_api`` that declares exactly what each uses, and never import ``world.py``.
 """
 from __future__ import annotations
 
@@ -79,3 +81,51 @@ def test_importing_every_policy_module_loads_no_simulator():
         "assert not loaded, loaded\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=300)
+
+
+WORLD_HELPERS = {"activegrasp_env.grasp_execution": "GraspingWorld", "activegrasp_env.view_planning": "ViewPlanningWorld",
+                 "activegrasp_env.snapshots": "SnapshotWorld", "activegrasp_env.scene_generation": "SceneBuildingWorld",
+                 "activegrasp_env.grasp_data.labelling": "LabellingWorld",
+                 "activegrasp_env.grasp_data.scene_record": "RecordingWorld"}
+"""World's helper modules and the Protocol of ``activegrasp_env.world_api`` each takes its world as."""
+
+
+def test_only_world_py_reads_a_worlds_private_members():
+    bad = []
+    for f in _sources("activegrasp_env"):
+        if f.relative_to(ROOT).as_posix() == "activegrasp_env/world.py":
+            continue
+        for node in ast.walk(ast.parse(f.read_text())):
+            if (isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__")
+                    and isinstance(node.value, (ast.Name, ast.Attribute))
+                    and (node.value.id if isinstance(node.value, ast.Name) else node.value.attr) in ("world", "w", "_world")):
+                bad.append(f"{f.relative_to(ROOT)}:{node.lineno} reads {ast.unparse(node)}")
+    assert not bad, "\n".join(bad)
+
+
+def test_world_helpers_do_not_import_world_py():
+    code = (
+        "import importlib, sys\n"
+        f"for m in {sorted(WORLD_HELPERS)!r}: importlib.import_module(m)\n"
+        "assert 'activegrasp_env.world' not in sys.modules, sorted(m for m in sys.modules if m.startswith('activegrasp_env'))\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT, timeout=300)
+
+
+def test_each_world_helper_uses_exactly_what_its_protocol_declares():
+    from activegrasp_env import world_api
+
+    from conftest import protocol_members
+
+    for mod, proto in WORLD_HELPERS.items():
+        f = ROOT / (mod.replace(".", "/") + ".py")
+        used = set()
+        for node in ast.walk(ast.parse(f.read_text())):
+            v = node.value if isinstance(node, ast.Attribute) else None
+            if (isinstance(v, ast.Name) and v.id in ("world", "w")) or (
+                    isinstance(v, ast.Attribute) and v.attr == "world" and isinstance(v.value, ast.Name) and v.value.id == "self"):
+                used.add(node.attr)
+        declared = protocol_members(getattr(world_api, proto))
+        assert used <= declared, f"{mod} uses {sorted(used - declared)} of the world, which {proto} does not declare"
+        inherited = set().union(*(protocol_members(b) for b in getattr(world_api, proto).__bases__ if b.__module__ == world_api.__name__))
+        assert declared - inherited <= used, f"{proto} declares {sorted(declared - inherited - used)}, which {mod} never uses"

@@ -13,7 +13,7 @@ from activegrasp_env.scene import Scene
 from activegrasp_env.types import Grasp, Outcome
 from activegrasp_env.world import World
 
-from conftest import top_down_grasp
+from conftest import protocol_members, top_down_grasp
 
 
 # -- pure helpers -------------------------------------------------------------------------------------------
@@ -268,7 +268,7 @@ def test_path_collision_is_detected_and_refused(ycb_world):
     rep = w.move_to_configuration(ik.q[0])
     assert not rep.ok and "collides" in rep.reason
     # Forcing that motion without the checks is noticed as a disturbance of the scene.
-    rep = arm.follow(path, w._step1, w.config.time_step, watch=w.body_ids)
+    rep = arm.follow(path, w.step, w.config.time_step, watch=w.body_ids)
     assert rep.disturbed and not rep.ok
 
 
@@ -378,3 +378,35 @@ def test_two_worlds_coexist_in_one_process(ycb_dir):
     finally:
         a.close()
         b.close()
+
+
+# -- the helpers' view of the world ---------------------------------------------------------------------------
+@pytest.mark.parametrize("gripper", ["arm", "free_hand"])
+def test_world_implements_every_helper_protocol_publicly(gripper):
+    import inspect
+    import typing
+
+    from activegrasp_env import world_api
+
+    protocols = [v for v in vars(world_api).values() if isinstance(v, type) and typing.Protocol in v.__mro__[1:]]
+    assert {p.__name__ for p in protocols} >= {"ViewPlanningWorld", "GraspingWorld", "SnapshotWorld", "SceneBuildingWorld",
+                                              "LabellingWorld", "RecordingWorld"}
+    missing_mark = object()
+    w = World(WorldConfig(gripper=gripper))
+    try:
+        for proto in protocols:
+            members = protocol_members(proto)
+            assert members and not any(n.startswith("_") for n in members), proto
+            missing = [n for n in sorted(members) if inspect.getattr_static(w, n, missing_mark) is missing_mark]
+            assert not missing, f"World lacks {missing} of {proto.__name__}"
+            for n in members:  # methods stay methods, properties stay properties
+                declared = inspect.getattr_static(proto, n, None)
+                if isinstance(declared, property):
+                    assert isinstance(inspect.getattr_static(type(w), n), property), (proto.__name__, n)
+                elif callable(declared):
+                    assert callable(getattr(w, n)), (proto.__name__, n)
+        assert w.build_count == 1 and (w.arm is None) == (gripper == "free_hand")
+        with pytest.raises(AttributeError):
+            w.build_count = 5  # read-only: only build() bumps it
+    finally:
+        w.close()

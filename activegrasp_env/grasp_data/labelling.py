@@ -10,17 +10,22 @@ Two executors share the world's planning and classification code (:mod:`activegr
   support the target, but the solver no longer works on the whole pile), and the hold is shortened.
   :func:`agreement` measures how often it gives the full sequence's label; the README reports it.
 
-Every label comes with a reason class (:data:`REASONS`).
+Every label comes with a reason class (:data:`REASONS`). The world is used only through
+:class:`~activegrasp_env.world_api.LabellingWorld`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pybullet as p
 
 from ..grasp_execution import ContactWatch, GraspPlan, as_grasps, close_lift_classify, plan_grasp, validate_grasp
 from ..types import Outcome
+
+if TYPE_CHECKING:
+    from ..world_api import LabellingWorld
 
 REASONS = ("success", "collision", "never_touched", "slipped", "too_wide", "deviated", "invalid_row")
 """Why a candidate got its label: it was lifted and held; the hand collides at the grasp pose or along the
@@ -80,7 +85,7 @@ class Labeller:
     chosen mode (fast: other objects made static) and saves the state every label starts from.
     """
 
-    def __init__(self, world, config: LabelConfig = LabelConfig()):
+    def __init__(self, world: LabellingWorld, config: LabelConfig = LabelConfig()):
         if world.hand is None:
             raise ValueError("labelling needs a world with gripper='free_hand'")
         if world.scene is None:
@@ -120,7 +125,7 @@ class Labeller:
         z0 = p.getBasePositionAndOrientation(w.target_id, physicsClientId=w.client)[0][2]
 
         def step() -> None:
-            w._step1()
+            w.step()
             watch.check()
 
         outcome, details = close_lift_classify(w.client, hand, w.target_id, plan.lift, cfg, step, w.config.time_step, watch, z0)

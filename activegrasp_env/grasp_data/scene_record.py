@@ -1,12 +1,14 @@
 """One labelled scene: the clutter, its rendered views, the model's input points, SDF samples, labelled grasps.
 
 :func:`make_scene_record` is the whole per-scene pipeline; it is deterministic given the world's settings
-and the two seeds (scene, sampling), whatever ran in the world before.
+and the two seeds (scene, sampling), whatever ran in the world before. The world is used only through
+:class:`~activegrasp_env.world_api.RecordingWorld`.
 """
 from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -16,6 +18,9 @@ from ..point_sets import BACKGROUND_RADIUS, NUM_POINTS, model_input_points
 from ..types import Outcome
 from .candidates import CandidateConfig, antipodal_candidates, perturbed, random_near
 from .labelling import REASONS, LabelConfig, Labeller
+
+if TYPE_CHECKING:
+    from ..world_api import RecordingWorld
 
 SOURCES = ("antipodal", "hard_negative", "easy_negative")
 """Where a candidate came from (the ``source`` code of each grasp)."""
@@ -92,7 +97,7 @@ class SceneRecord:
     stats: dict = field(default_factory=dict)
 
 
-def _views(world, centre: np.ndarray, n: int, cfg: DataConfig, rng: np.random.Generator) -> list:
+def _views(world: RecordingWorld, centre: np.ndarray, n: int, cfg: DataConfig, rng: np.random.Generator) -> list:
     out = []
     for _ in range(n):
         r = rng.uniform(*cfg.view_radius)
@@ -117,14 +122,14 @@ def _sdf_samples(mesh, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np
     return pts, -trimesh.proximity.signed_distance(mesh, pts)  # trimesh: positive inside
 
 
-def make_scene_record(world, seed: int, sample_seed: int, cfg: DataConfig) -> SceneRecord:
+def make_scene_record(world: RecordingWorld, seed: int, sample_seed: int, cfg: DataConfig) -> SceneRecord:
     """Generate, render, sample and label one scene in ``world`` (a free-hand world of ``cfg.object_set``)."""
     rng = np.random.default_rng(sample_seed)
     n_obj = 1 + int(rng.integers(cfg.distractors[0], cfg.distractors[1] + 1))
     world.config = replace(world.config, scene=replace(world.config.scene, num_objects=n_obj))
     scene = world.generate_scene(seed)
     o = scene.objects[scene.target]
-    spec = world._spec(o.name, o.scale)
+    spec = world.object_spec(o.name, o.scale)
     mesh = body_mesh(world.client, world.target_id, spec.urdf_path, spec.scale)
     centre = mesh.bounds.mean(0)
     views = _views(world, centre, int(rng.integers(cfg.views[0], cfg.views[1] + 1)), cfg, rng)
