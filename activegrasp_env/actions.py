@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
-from .types import GRASP_COLUMNS
+from .types import GRASP_COLUMNS, grasp_array
 
 VIEW, GRASP = 0, 1
 GRASP_LOW = np.array([-1.0, -1.0, -0.1, -1.0, -1.0, -1.0, -1.0, 0.0])
@@ -121,17 +121,17 @@ def view_index(value: Any, num_candidates: int) -> int:
 
 
 def grasp_rows(value: Any, max_grasps: int) -> np.ndarray:
-    """(N <= max_grasps, 8) float64 rows, each all NaN (padding) or finite within the bounds."""
+    """(N <= max_grasps, 8) float64 rows, each all NaN (padding) or finite within the bounds.
+
+    The one check of the env's grasp action: the world executes the rows it returns without checking their
+    form again (:meth:`World.execute_grasp_rows <activegrasp_env.world.World.execute_grasp_rows>`)."""
     if isinstance(value, (str, bytes, dict)) or value is None:
         raise ValueError(f"grasps must be a numeric (N, 8) array, got {type(value).__name__}: {ACTION_HELP}")
     try:
         a = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as e:
         raise ValueError(f"grasps must be a numeric (N, 8) array of equal-length rows ({e}): {ACTION_HELP}") from None
-    if a.ndim == 1:
-        a = a[None]
-    if a.ndim != 2 or a.shape[1] != len(GRASP_COLUMNS):
-        raise ValueError(f"grasps must be an (N, 8) array with columns {GRASP_COLUMNS}, got shape {a.shape}")
+    a = grasp_array(a)  # the shape: (8,) or (N, 8)
     if a.shape[0] > max_grasps:
         raise ValueError(f"grasps has {a.shape[0]} rows but max_grasps={max_grasps} (the action space's grasp rows are "
                          f"({max_grasps}, 8)): pass at most {max_grasps} ranked rows, or make the env with "

@@ -290,7 +290,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
 
     def _grasp_step(self, grasps: np.ndarray):
         t0 = time.perf_counter()
-        res = self.world.execute_grasps(grasps)
+        res = self.world.execute_grasp_rows(grasps)  # checked by parse_action: trusted
         self._done = True
         self.timings = {"grasp_step": time.perf_counter() - t0}
         info = self._end_info(res.outcome, res.reason or OUTCOME_DEFINITIONS[res.outcome], res)

@@ -2,7 +2,9 @@
 
 The sequence, top to bottom:
 
-1. **Validate** each candidate row (finite, unit quaternion, width, on the table).
+1. **Check** each candidate row: its form (3 + 4 finite numbers and a finite width) where no public entry
+   checked it yet (:func:`grasp_form_error`), then what the planner refuses outright (zero-norm
+   quaternion, width, off the table: :func:`precheck_grasp`).
 2. **Plan the whole motion before anything moves** (:func:`plan_grasp`): the grasp configuration (several
    distinct IK solutions are tried, closest first), the straight approach from the pre-grasp (backed off
    along the approach axis), the straight lift, and for the arm the joint-space transit to the pre-grasp;
@@ -38,14 +40,21 @@ GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
 
 
 def as_grasps(grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> list[Grasp]:
-    """Normalise a grasp, a list of grasps or an (N, 8) array [x y z qx qy qz qw width] into a list."""
+    """Normalise a grasp, a list of grasps or an (N, 8) array [x y z qx qy qz qw width] into a list.
+
+    An array's shape is checked here (:func:`~activegrasp_env.types.grasp_array`); its rows are not."""
     if grasps is None:
         return []
     if isinstance(grasps, Grasp):
         return [grasps]
     if isinstance(grasps, np.ndarray):
-        return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in grasp_array(grasps)]
+        return rows_as_grasps(grasp_array(grasps))
     return list(grasps)
+
+
+def rows_as_grasps(rows: np.ndarray) -> list[Grasp]:
+    """Grasps of an (N, 8) float64 array whose shape was checked already (nothing is checked here)."""
+    return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in rows]
 
 
 def is_padding(g: Grasp) -> bool:
@@ -53,14 +62,25 @@ def is_padding(g: Grasp) -> bool:
     return bool(np.all(np.isnan(np.concatenate([np.asarray(g.position, float), np.asarray(g.quaternion, float), [g.width]]))))
 
 
-def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
-    """'' if the grasp row is well-formed and on the table, else why it is rejected."""
+def grasp_form_error(g: Grasp) -> str:
+    """'' if the grasp has a 3-vector position, a 4-vector quaternion and a width, all finite, else why not.
+
+    Rows the env's action parser (:func:`activegrasp_env.actions.grasp_rows`) accepted always pass: their
+    form is not checked again (:meth:`World.execute_grasp_rows <activegrasp_env.world.World.execute_grasp_rows>`)."""
     pos = np.asarray(g.position, dtype=np.float64)
     q = np.asarray(g.quaternion, dtype=np.float64)
     if pos.shape != (3,) or q.shape != (4,):
         return f"position must have 3 values and quaternion 4, got {pos.shape} and {q.shape}"
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q)) and np.isfinite(g.width)):
         return "NaN or inf in the grasp pose or width"
+    return ""
+
+
+def precheck_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
+    """'' unless the planner refuses a well-formed grasp outright (zero-norm quaternion, width outside
+    (0, ``MAX_WIDTH``], position off the table workspace); then why."""
+    pos = np.asarray(g.position, dtype=np.float64)
+    q = np.asarray(g.quaternion, dtype=np.float64)
     if np.linalg.norm(q) < 1e-6:
         return "zero-norm quaternion"
     if not 0.0 < g.width <= MAX_WIDTH + 1e-9:
@@ -69,6 +89,12 @@ def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
     if not (x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1 and z0 <= pos[2] <= z1):
         return f"grasp position {np.round(pos, 3).tolist()} is off the table workspace x{table.x_range} y{table.y_range} z{cfg.workspace_z}"
     return ""
+
+
+def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
+    """'' if the grasp row is well-formed (:func:`grasp_form_error`) and not refused outright
+    (:func:`precheck_grasp`), else why it is rejected."""
+    return grasp_form_error(g) or precheck_grasp(g, table, cfg)
 
 
 def grasp_hand_poses(g: Grasp, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray]:

@@ -17,7 +17,8 @@ from .camera import Camera
 from .config import WorldConfig
 from .free_hand import FreeHand
 from .geometry import invert, pose_matrix
-from .grasp_execution import GraspPlan, as_grasps, execute_plan, is_padding, make_result, plan_grasp, validate_grasp
+from .grasp_execution import (GraspPlan, as_grasps, execute_plan, grasp_form_error, is_padding, make_result, plan_grasp,
+                              precheck_grasp, rows_as_grasps)
 from .kinematics import HOME_Q, PandaKinematics
 from .objects import ObjectSet, ObjectSpec, get_object_set, load_object
 from .scene import Scene, SceneObject
@@ -266,11 +267,26 @@ class World:
     def execute_grasps(self, grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> GraspResult:
         """Execute the first row of a ranked list whose whole motion the planner accepts, and classify the outcome.
 
-        See :mod:`activegrasp_env.grasping` for the sequence; ``GraspResult.reason`` says why for every outcome.
+        See :mod:`activegrasp_env.grasp_execution` for the sequence; ``GraspResult.reason`` says why for every
+        outcome. A malformed row (wrong lengths, NaN or inf mixed with numbers) is rejected with the reason.
         """
+        self._require_scene()
+        return self._execute(as_grasps(grasps), checked=False)
+
+    def execute_grasp_rows(self, rows: np.ndarray) -> GraspResult:
+        """:meth:`execute_grasps` of (N, 8) float64 rows whose form is checked already, each finite or all NaN
+        (padding), as the env's action parser (:func:`activegrasp_env.actions.grasp_rows`) gives them: their form
+        is trusted (only the array's shape is asserted)."""
+        self._require_scene()
+        assert isinstance(rows, np.ndarray) and rows.ndim == 2 and rows.shape[1] == 8, "rows must be (N, 8)"
+        return self._execute(rows_as_grasps(rows), checked=True)
+
+    def _require_scene(self) -> None:
         if self.scene is None:
             raise RuntimeError("no scene loaded: call reset(seed) or load_scene(scene) first")
-        cands = [g for g in as_grasps(grasps)]
+
+    def _execute(self, cands: list[Grasp], checked: bool) -> GraspResult:
+        """The first executable candidate's outcome; ``checked``: the candidates' form is known to be right."""
         if not cands or all(is_padding(g) for g in cands):
             return make_result(Outcome.INVALID, None, {}, [], 0.0, reason="no grasp given")
         rejections: list[str] = []
@@ -279,7 +295,8 @@ class World:
             if is_padding(g):
                 rejections.append("padding row")
                 continue
-            plan = validate_grasp(g, self.config.table, self.config.grasp) or plan_grasp(self, g)
+            why = "" if checked else grasp_form_error(g)
+            plan = why or precheck_grasp(g, self.config.table, self.config.grasp) or plan_grasp(self, g)
             if isinstance(plan, GraspPlan):
                 outcome, details = execute_plan(self, plan)
                 return make_result(outcome, i, details, rejections, self.sim_time - t0)

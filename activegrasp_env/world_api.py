@@ -32,7 +32,7 @@ if TYPE_CHECKING:
     from .objects import ObjectSet, ObjectSpec
     from .scene import Scene
     from .snapshots import WorldState
-    from .types import Grasp, GraspResult, RGBDView
+    from .types import GraspResult, RGBDView
 
 
 class ViewPlanningWorld(Protocol):
@@ -107,7 +107,7 @@ class LabellingWorld(GraspingWorld, Protocol):
 
     def restore_state(self, state: WorldState) -> None: ...
 
-    def execute_grasps(self, grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> GraspResult: ...
+    def execute_grasp_rows(self, rows: np.ndarray) -> GraspResult: ...
 
 
 class RecordingWorld(LabellingWorld, Protocol):

@@ -102,12 +102,13 @@ class Labeller:
         """The label of one grasp row ``[x y z qx qy qz qw width]``."""
         w = self.world
         w.restore_state(self.state)
-        g = as_grasps(np.asarray(row, dtype=np.float64)[None])[0]
+        rows = np.asarray(row, dtype=np.float64)[None]
+        g = as_grasps(rows)[0]
         why = validate_grasp(g, w.config.table, w.config.grasp)
         if why:
             return Label(Outcome.INVALID, "invalid_row")
         if self.config.mode == "full":
-            r = w.execute_grasps([g])
+            r = w.execute_grasp_rows(rows)  # its form was checked just above
             if r.executed_index is None:
                 return Label(Outcome.INVALID, "collision")
             details = {"final_width": r.final_width, "touched": r.outcome is not Outcome.FAIL}
