@@ -4,7 +4,7 @@ reset -> the two fixed initial views; up to ``view_budget`` view actions (an ind
 views); then a grasp action (a ranked, NaN-padded list of grasps), which terminates the episode. A view
 action once the budget is spent also terminates it, as Invalid (reward 0): every action inside
 ``action_space`` is legal, so an episode lasts at most ``view_budget + 1`` steps.
-See the README for the observation and action tables and the ``info`` keys.
+See the README (and :mod:`activegrasp_env.observation`) for the observation and action tables and the ``info`` keys.
 """
 from __future__ import annotations
 
@@ -72,7 +72,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self._world = None  # created lazily, so constructing (and pickling) an env is cheap
         self.num_slots = cfg.num_initial_views + self.view_budget
         self.workspace = workspace_bounds(self.world_config.table, self.world_config.grasp)
-        """(low, high) corners of the box the target centroid estimate is clipped to (table x/y, grasp z range)."""
+        """(low, high) corners of the box the target centroid estimate (``candidate_centre``) is clipped to (table
+        x/y, grasp z range)."""
         self.observation_space = observation_space(
             self.num_slots, h, w, num_candidates, self.view_budget, self.world_config.camera.far,
             workspace=self.workspace, candidate_radius=self.protocol.radius_range[1],
@@ -186,6 +187,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
             "view_valid": np.zeros(v, np.int8),
             "camera_poses": np.zeros((v, 4, 4), np.float64),
             "intrinsics": world.camera.intrinsics.K.astype(np.float64),
+            "candidate_centre": np.zeros(3, np.float64),
             "candidate_poses": np.zeros((self.protocol.num_candidates, 4, 4), np.float64),
             "candidate_mask": np.zeros(self.protocol.num_candidates, np.int8),
             "views_taken": 0,
@@ -203,6 +205,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         t_views = time.perf_counter()
 
         centre, centre_source = self._estimate_centroid()
+        self._obs["candidate_centre"] = np.array(centre, dtype=np.float64)  # where every candidate looks
         cands = candidate_view_poses(centre, self.protocol, self.np_random)
         plan = world.plan_views(cands)
         # Offer the poses the planned configurations reach: the candidates turned about their optical axis by
@@ -343,7 +346,7 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         if len(pts) >= 20:
             centre = pts.mean(axis=0)
             lo, hi = self.workspace
-            clipped = np.clip(centre, lo, hi)  # keeps the candidates inside the observation space's bounds
+            clipped = np.clip(centre, lo, hi)  # keeps candidate_centre and the candidates inside their bounds
             if np.array_equal(clipped, centre):
                 return centre, "target_mask"
             return clipped, "target_mask (clipped to the workspace)"

@@ -1,4 +1,29 @@
-"""The env's observation layout, and conversion back to :class:`RGBDView` objects for policies."""
+"""The env's observation layout, and conversion back to :class:`RGBDView` objects for policies.
+
+The observation is a flat ``Dict`` (the README's table; V view slots = initial views + view budget, K candidates):
+
+=====================  ==================================  ==========================================================
+key                    space                               content
+=====================  ==================================  ==========================================================
+``rgb``                Box uint8 (V, H, W, 3)              colour of each view slot
+``depth``              Box float32 (V, H, W), metres       z-depth, 0 = no return
+``mask``               Box uint8 (V, H, W)                 1 where the target is seen
+``view_valid``         MultiBinary(V)                      which slots hold a view
+``camera_poses``       Box float64 (V, 4, 4)               world-from-camera (OpenCV) where the camera was; zeros
+                                                           in an empty slot
+``intrinsics``         Box float64 (3, 3)                  pinhole K
+``candidate_centre``   Box float64 (3,), the workspace     the point every candidate view looks at: the env's
+                       box (:func:`workspace_bounds`)      target-centroid estimate from the initial views (clipped
+                                                           to the workspace box), or the clutter region's centre
+                                                           when the target is not seen (``info["centroid_estimate"]``)
+``candidate_poses``    Box float64 (K, 4, 4)               candidate camera poses, each looking at
+                                                           ``candidate_centre`` from 0.3-0.5 m away
+                                                           (``ProtocolConfig.radius_range``)
+``candidate_mask``     MultiBinary(K)                      reachable and not yet visited
+``views_taken``        Discrete(V + 1)                     views in the slots
+``views_left``         Discrete(budget + 1)                views left in the budget
+=====================  ==================================  ==========================================================
+"""
 from __future__ import annotations
 
 import math
@@ -69,8 +94,8 @@ def observation_space(
     """The flat Dict observation space of the ActiveGrasp envs (fixed shapes, finite bounds; see the README table).
 
     ``camera_poses`` hold where the camera actually was (anywhere the arm reaches: each coordinate within
-    ``ARM_REACH`` of the base); ``candidate_poses`` lie within ``candidate_radius`` of the target-centroid
-    estimate, which the env clips to ``workspace`` (default :func:`workspace_bounds`).
+    ``ARM_REACH`` of the base); ``candidate_centre`` is the target-centroid estimate, which the env clips to
+    ``workspace`` (default :func:`workspace_bounds`), and ``candidate_poses`` lie within ``candidate_radius`` of it.
     """
     v, k = num_slots, num_candidates
     lo, hi = workspace if workspace is not None else workspace_bounds()
@@ -82,6 +107,7 @@ def observation_space(
             "view_valid": spaces.MultiBinary(v),
             "camera_poses": pose_box(v, [-ARM_REACH] * 3, [ARM_REACH] * 3),
             "intrinsics": intrinsics_box(width, height),
+            "candidate_centre": spaces.Box(np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64), dtype=np.float64),
             "candidate_poses": pose_box(k, np.asarray(lo) - candidate_radius, np.asarray(hi) + candidate_radius),
             "candidate_mask": spaces.MultiBinary(k),
             "views_taken": spaces.Discrete(v + 1),

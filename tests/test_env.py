@@ -66,6 +66,9 @@ def test_reset_follows_the_protocol(penv):
     # Candidates: on a sphere of radius 0.3-0.5 m around the *estimated* centroid, looking at it.
     c = info["centroid_estimate"]
     assert info["centroid_source"] == "target_mask"
+    assert obs["candidate_centre"].dtype == np.float64 and np.array_equal(obs["candidate_centre"], c)  # in the observation
+    assert np.array_equal(penv.observation_space["candidate_centre"].low, env.workspace[0])  # the clip bounds
+    assert np.array_equal(penv.observation_space["candidate_centre"].high, env.workspace[1])
     d = obs["candidate_poses"][:, :3, 3] - c
     r = np.linalg.norm(d, axis=1)
     assert r.min() >= 0.3 - 1e-9 and r.max() <= 0.5 + 1e-9

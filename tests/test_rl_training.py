@@ -11,7 +11,7 @@ import pytest
 
 import activegrasp_env  # noqa: F401
 import policies.rl  # noqa: F401  (registers the view-selection ids)
-from policies.rl import ViewSelectionEnv, centroid_from_candidates
+from policies.rl import ViewSelectionEnv
 from policies.rl.training import RLTrainConfig, check_resume, sitting_seed, train
 
 
@@ -32,7 +32,8 @@ def test_view_selection_ids_make_the_wrapper():
         assert env.observation_space.contains(obs)
         m = w.action_masks()
         assert not m[16] and m[:16].any()  # no early grasp while views are left
-        np.testing.assert_allclose(centroid_from_candidates(w._raw["candidate_poses"]), info["centroid_estimate"], atol=1e-9)
+        assert np.array_equal(w._raw["candidate_centre"], info["centroid_estimate"])  # the wrapper's frame
+        assert np.array_equal(w.encoder.centroid, info["centroid_estimate"])
         for _ in range(w.view_budget):
             obs, *_ = env.step(int(np.flatnonzero(w.action_masks())[0]))
         assert w.action_masks().tolist() == [False] * 16 + [True]  # budget spent: only the grasp

@@ -18,7 +18,7 @@ from policies.perception.gaussian_map.synthetic import TARGET, render_scene
 from policies.perception.tsdf import TSDFConfig, TSDFVolume
 from policies.views import (RandomViewSelector, SelectorNotFoundError, ViewSelector, available_selectors, make_selector,
                             register_selector, selector_class, unregister_selector)
-from policies.views.breyer import BreyerConfig, BreyerSelector, breyer_gain, nearest_point_to_axes, pixel_rays
+from policies.views.breyer import BreyerConfig, BreyerSelector, breyer_gain, pixel_rays
 
 ROOT = Path(__file__).resolve().parents[1]
 K256 = CameraIntrinsics.from_fov(256, 256, 60.0)
@@ -31,8 +31,9 @@ def _around(az_deg: float, el_deg: float = 35.0, r: float = 0.45, centre=CENTRE)
     return look_at(centre + r * np.array([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)]), centre)
 
 
-def _observation(views, candidate_poses, mask=None) -> dict:
-    """An env-style observation holding ``views`` (depth inf -> 0, as the env stores it)."""
+def _observation(views, candidate_poses, mask=None, centre=CENTRE) -> dict:
+    """An env-style observation holding ``views`` (depth inf -> 0, as the env stores it); the candidates look at
+    ``centre``."""
     k = views[0].intrinsics
     n = len(candidate_poses)
     return {
@@ -42,6 +43,7 @@ def _observation(views, candidate_poses, mask=None) -> dict:
         "view_valid": np.ones(len(views), np.int8),
         "camera_poses": np.stack([v.pose for v in views]),
         "intrinsics": k.K,
+        "candidate_centre": np.array(centre, dtype=np.float64),
         "candidate_poses": np.stack(candidate_poses),
         "candidate_mask": np.ones(n, np.int8) if mask is None else np.asarray(mask, np.int8),
         "views_taken": len(views),
@@ -247,12 +249,12 @@ def test_breyer_prefers_the_hidden_side_and_tracks_the_views():
 
 def test_breyer_centres_on_the_candidates_when_the_target_is_unseen():
     view = render_scene(_around(0), K256, spheres=())  # no target in the image
-    poses = [_around(a, centre=np.array([0.02, -0.01, 0.03])) for a in (0, 60, 120, 200)]
+    centre = np.array([0.02, -0.01, 0.03])
+    poses = [_around(a, centre=centre) for a in (0, 60, 120, 200)]
     sel = BreyerSelector()
-    assert np.isfinite(sel.score(_observation([view], poses))).all()
-    assert sel.last_info["centre_source"] == "candidate axes"
-    assert np.allclose(sel.last_info["centre"], [0.02, -0.01, 0.03], atol=1e-6)
-    assert np.allclose(nearest_point_to_axes(np.stack(poses)), [0.02, -0.01, 0.03], atol=1e-6)
+    assert np.isfinite(sel.score(_observation([view], poses, centre=centre))).all()
+    assert sel.last_info["centre_source"] == "candidate centre"
+    assert np.array_equal(sel.last_info["centre"], centre)  # the observation's candidate_centre, as it is
 
 
 def test_breyer_scores_128_candidates():

@@ -21,13 +21,13 @@ Training: ``activegrasp train rl`` (:mod:`policies.rl.training`).
 from gymnasium.envs.registration import register as _register
 from gymnasium.envs.registration import registry as _registry
 
-from .view_selection import (ObservationEncoder, ViewSelectionEnv, area_downsample, centroid_from_candidates,
-                             generate_scenes, make_view_selection_env, observation_space)
+from .view_selection import (ObservationEncoder, ViewSelectionEnv, area_downsample, generate_scenes,
+                             make_view_selection_env, observation_space)
 
 VIEW_SELECTION_IDS = {"ycb": "ActiveGrasp-ViewSelection-YCB-v0", "procedural": "ActiveGrasp-ViewSelection-Procedural-v0"}
 for _set, _id in VIEW_SELECTION_IDS.items():
     if _id not in _registry:
         _register(id=_id, entry_point="policies.rl.view_selection:make_view_selection_env", kwargs={"object_set": _set})
 
-__all__ = ["ObservationEncoder", "VIEW_SELECTION_IDS", "ViewSelectionEnv", "area_downsample", "centroid_from_candidates",
-           "generate_scenes", "make_view_selection_env", "observation_space"]
+__all__ = ["ObservationEncoder", "VIEW_SELECTION_IDS", "ViewSelectionEnv", "area_downsample", "generate_scenes",
+           "make_view_selection_env", "observation_space"]

@@ -20,8 +20,9 @@ key                      space                         content
                                                        1 + round(254 * (d - lo) / (hi - lo)), d clipped to
                                                        ``depth_range``; mask: 255 * target-pixel fraction.
                                                        Unused slots are all zero.
-``candidate_positions``  Box(-2, 2, (K*3,) f32)        candidate camera positions minus the estimated target
-                                                       centroid (metres), row-major (x0 y0 z0 x1 ...)
+``candidate_positions``  Box(-2, 2, (K*3,) f32)        candidate camera positions minus the env observation's
+                                                       ``candidate_centre`` (the estimated target centroid),
+                                                       metres, row-major (x0 y0 z0 x1 ...)
 ``candidate_mask``       Box(0, 1, (K,) f32)           1 = the candidate is reachable and not yet visited
 ``view_positions``       Box(-2, 2, (V*3,) f32)        positions of the views taken (same frame), 0 if unused
 ``view_valid``           Box(0, 1, (V,) f32)           1 = the slot holds a view
@@ -86,19 +87,6 @@ def observation_space(num_candidates: int, num_slots: int, view_budget: int, ima
     )
 
 
-def centroid_from_candidates(candidate_poses: np.ndarray) -> np.ndarray:
-    """The point every candidate camera looks at (least squares over their optical axes, camera z).
-
-    The env builds the candidates around its target-centroid estimate (``info["centroid_estimate"]``), so this
-    recovers that estimate from the observation alone (to ~1e-12 m): what a view selector, which sees no
-    ``info``, uses to put the candidates in the wrapper's frame."""
-    T = np.asarray(candidate_poses, dtype=np.float64)
-    p, d = T[:, :3, 3], T[:, :3, 2]
-    d = d / np.linalg.norm(d, axis=1, keepdims=True)
-    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]  # projectors onto each axis' normal plane
-    return np.linalg.solve(P.sum(0), (P @ p[:, :, None]).sum(0)[:, 0])
-
-
 class ObservationEncoder:
     """Raw env observations -> the wrapper's observations (one episode at a time; views are only appended, so
     each new slot is encoded once). Shared by :class:`ViewSelectionEnv` and the RL view selector
@@ -127,8 +115,8 @@ class ObservationEncoder:
         self.centroid = np.zeros(3)
 
     def reset(self, centroid: np.ndarray) -> None:
-        """Start an episode whose candidates are centred on ``centroid`` (the env's estimate)."""
-        self.centroid = np.asarray(centroid, dtype=np.float64)
+        """Start an episode whose candidates are centred on ``centroid`` (the env observation's ``candidate_centre``)."""
+        self.centroid = np.array(centroid, dtype=np.float64)
         self._image[:] = 0
         self._slots_encoded = 0
 
@@ -314,7 +302,7 @@ class ViewSelectionEnv(gym.Env):
             options["scene"] = self.scenes[self._scene_order.pop(0)]
         raw, info = self.env.reset(seed=seed, options=options or None)
         self._policy_seed = int(self._policy_rng.integers(2**31 - 1))
-        self.encoder.reset(info["centroid_estimate"])
+        self.encoder.reset(raw["candidate_centre"])
         self._done = False
         return self._encode(raw), info
 

@@ -56,8 +56,9 @@ class BreyerConfig:
     count_unobserved: bool = False
     """Also count the unobserved voxels inside the box (off: the paper counts TSDF in (-1, 0) only)."""
     min_target_points: int = 20
-    """Fewer target points than this in the views taken: the cube is centred on the point nearest to the
-    candidates' optical axes (they all look at the env's target estimate) and the box is ``fallback_box`` wide."""
+    """Fewer target points than this in the views taken: the cube is centred on the observation's
+    ``candidate_centre`` (where every candidate looks: the env's target estimate) and the box is ``fallback_box``
+    wide."""
     fallback_box: float = 0.1
     """Edge of the target box used when the target has not been seen (metres)."""
     max_samples: int = 2_000_000
@@ -196,18 +197,6 @@ def _march(O, D, who, t0, t1, S, step, tsdf, vals, observed, countable) -> np.nd
     return who[:, None].repeat(S, 1)[count] * (n**3) + flat[count]
 
 
-def nearest_point_to_axes(poses: np.ndarray) -> np.ndarray:
-    """The point with the least summed squared distance to the optical axes of ``poses`` (where they all look)."""
-    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
-    A, b = np.zeros((3, 3)), np.zeros(3)
-    for T in poses:
-        z = T[:3, 2] / np.linalg.norm(T[:3, 2])
-        P = np.eye(3) - np.outer(z, z)
-        A += P
-        b += P @ T[:3, 3]
-    return np.linalg.lstsq(A, b, rcond=None)[0]
-
-
 class BreyerSelector(ViewSelector):
     """Breyer et al.'s next-best view: the candidate whose rays see the most voxels behind the target's seen surfaces."""
 
@@ -250,7 +239,7 @@ class BreyerSelector(ViewSelector):
             if self._num_target_points >= self.config.min_target_points:
                 centre, src = self._pts_sum / self._num_target_points, "target points"
             else:
-                centre, src = nearest_point_to_axes(observation["candidate_poses"]), "candidate axes"
+                centre, src = np.array(observation["candidate_centre"], dtype=np.float64), "candidate centre"
             self.tsdf = TSDFVolume.centred(centre, self.config.tsdf)
             self.last_info = {"centre": centre, "centre_source": src}
         for v in views:

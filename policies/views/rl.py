@@ -4,8 +4,8 @@ The benchmark runs it like any other selector, by name: ``activegrasp bench run 
 The path is a run directory (or its ``agent.zip``); the agent is rebuilt from ``agent.json`` (what it was
 trained on) and the tensors of ``agent.zip`` (read with ``weights_only=True``; the zip's pickled Python
 objects are never loaded). Each decision encodes the env observation exactly as the training wrapper did
-(:class:`~policies.rl.view_selection.ObservationEncoder`; the candidates' centre is recovered from the
-candidate poses, :func:`~policies.rl.view_selection.centroid_from_candidates`) and takes the candidate with
+(:class:`~policies.rl.view_selection.ObservationEncoder`, centred on the observation's ``candidate_centre`` as
+in training) and takes the candidate with
 the highest masked policy logit: the agent's deterministic action, restricted to views (the benchmark's
 protocols always spend the whole view budget, as the agent was trained to).
 
@@ -97,8 +97,6 @@ class RLViewSelector(ViewSelector):
 
     def score(self, observation: dict) -> np.ndarray:
         """The policy's logits of the K candidate views (the grasp action is masked out)."""
-        from ..rl.view_selection import centroid_from_candidates
-
         mask = available(observation)
         if len(mask) != self.num_candidates:
             raise ValueError(f"the observation has {len(mask)} candidates; the agent {self.path} was trained with "
@@ -108,7 +106,7 @@ class RLViewSelector(ViewSelector):
             raise ValueError(f"{views_left} views left, but the agent {self.path} was trained with a view budget of "
                              f"{self.config.view_budget}: run it on a protocol with that budget")
         if not self._started:
-            self.encoder.reset(centroid_from_candidates(observation["candidate_poses"]))
+            self.encoder.reset(observation["candidate_centre"])
             self._started = True
         obs = self.encoder.encode(observation)
         with self._torch.no_grad():
