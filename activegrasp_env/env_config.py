@@ -28,7 +28,7 @@ MAX_IMAGE_SIZE = 1024
 """Largest image side: an observation holds every view slot's RGB, depth and mask (4 slots at 1024 px: 32 MB)."""
 MAX_OBJECTS = 30
 """Most objects per generated scene: the benchmark uses 10, the YCB set has 30, and a reset's drop-and-settle
-grows with the count (a 60-object reset took 66 s)."""
+grows with the count."""
 MAX_CANDIDATES = 1024
 """Most candidate views: every reset plans the arm's IK for each of them (128 by default)."""
 MAX_GRASPS = 256
@@ -67,7 +67,7 @@ class EnvConfig:
     scene_source: str = "auto"
     """Where a reset without a ``scene`` option gets its scene. ``"pool"``: a scene of the shipped pool of
     pre-generated scenes (``assets/scenes/pool/<set>``), its index drawn from the env's seeded ``np_random``
-    (fast: a YCB scene loads in ~0.15 s where generating it takes ~2.5 s); ``"generate"``: drop and settle a
+    (fast: loading a scene skips the drop and settle of generating it); ``"generate"``: drop and settle a
     new scene from a seed drawn from ``np_random`` (unlimited variety); ``"auto"``: the pool when it fits
     the settings (same object set and ``num_objects``, every object available), else generation."""
     scene_pool: str | Path | None = None

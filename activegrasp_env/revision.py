@@ -1,8 +1,7 @@
 """Which code made a file: the git commit of this checkout, for the manifests of long jobs.
 
 Datasets are regenerable byte for byte by the same code, but a later commit may label a few grasps
-differently (the training data regenerated on 2026-12-17 had 16 more grasps than the first run's), so a
-dataset records the revisions that wrote it.
+differently, so a dataset records the revisions that wrote it.
 """
 from __future__ import annotations
 

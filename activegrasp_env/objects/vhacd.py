@@ -29,8 +29,8 @@ class VhacdParams:
 
     Units: the meshes are in metres, and V-HACD's ``concavity``/``gamma`` are absolute, so they are
     much smaller than V-HACD's defaults (0.0025/0.00125), which leave the mug's handle or the drill's
-    grip as one hull. Measured with these defaults (pybullet 3.2.7, 2 cores): all 30 objects in about
-    2 minutes; banana 6 hulls, hammer 9, power_drill 8, scissors 25, mug 62, clamps 36-79.
+    grip as one hull. With these defaults (pybullet 3.2.7): banana 6 hulls, hammer 9, power_drill 8, scissors 25,
+    mug 62, clamps 36-79.
     """
 
     resolution: int = 1_000_000
