@@ -2,7 +2,9 @@
 
 The sequence, top to bottom:
 
-1. **Validate** each candidate row (finite, unit quaternion, width, on the table).
+1. **Check** each candidate row: its form (3 + 4 finite numbers and a finite width) where no public entry
+   checked it yet (:func:`grasp_form_error`), then what the planner refuses outright (zero-norm
+   quaternion, width, off the table: :func:`precheck_grasp`).
 2. **Plan the whole motion before anything moves** (:func:`plan_grasp`): the grasp configuration (several
    distinct IK solutions are tried, closest first), the straight approach from the pre-grasp (backed off
    along the approach axis), the straight lift, and for the arm the joint-space transit to the pre-grasp;
@@ -15,11 +17,13 @@ The sequence, top to bottom:
    Fail (never touched). If the executed motion deviated from its plan (the hand ended the approach or the
    lift away from the planned pose), the physics never judged the planned grasp: the trial is Invalid
    with the reason, never Fail or Drop.
+
+The world is used only through :class:`~activegrasp_env.world_api.GraspingWorld`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 import pybullet as p
@@ -29,18 +33,28 @@ from .geometry import invert, matrix_to_quat, pose_matrix
 from .hand_driver import HAND_FROM_GRASP, MAX_WIDTH, HandDriver
 from .types import Grasp, GraspResult, Outcome, grasp_array
 
+if TYPE_CHECKING:
+    from .world_api import GraspingWorld
+
 GRASP_FROM_HAND = invert(HAND_FROM_GRASP)
 
 
 def as_grasps(grasps: Grasp | Sequence[Grasp] | np.ndarray | None) -> list[Grasp]:
-    """Normalise a grasp, a list of grasps or an (N, 8) array [x y z qx qy qz qw width] into a list."""
+    """Normalise a grasp, a list of grasps or an (N, 8) array [x y z qx qy qz qw width] into a list.
+
+    An array's shape is checked here (:func:`~activegrasp_env.types.grasp_array`); its rows are not."""
     if grasps is None:
         return []
     if isinstance(grasps, Grasp):
         return [grasps]
     if isinstance(grasps, np.ndarray):
-        return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in grasp_array(grasps)]
+        return rows_as_grasps(grasp_array(grasps))
     return list(grasps)
+
+
+def rows_as_grasps(rows: np.ndarray) -> list[Grasp]:
+    """Grasps of an (N, 8) float64 array whose shape was checked already (nothing is checked here)."""
+    return [Grasp(r[:3].copy(), r[3:7].copy(), float(r[7])) for r in rows]
 
 
 def is_padding(g: Grasp) -> bool:
@@ -48,14 +62,25 @@ def is_padding(g: Grasp) -> bool:
     return bool(np.all(np.isnan(np.concatenate([np.asarray(g.position, float), np.asarray(g.quaternion, float), [g.width]]))))
 
 
-def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
-    """'' if the grasp row is well-formed and on the table, else why it is rejected."""
+def grasp_form_error(g: Grasp) -> str:
+    """'' if the grasp has a 3-vector position, a 4-vector quaternion and a width, all finite, else why not.
+
+    Rows the env's action parser (:func:`activegrasp_env.actions.grasp_rows`) accepted always pass: their
+    form is not checked again (:meth:`World.execute_grasp_rows <activegrasp_env.world.World.execute_grasp_rows>`)."""
     pos = np.asarray(g.position, dtype=np.float64)
     q = np.asarray(g.quaternion, dtype=np.float64)
     if pos.shape != (3,) or q.shape != (4,):
         return f"position must have 3 values and quaternion 4, got {pos.shape} and {q.shape}"
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(q)) and np.isfinite(g.width)):
         return "NaN or inf in the grasp pose or width"
+    return ""
+
+
+def precheck_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
+    """'' unless the planner refuses a well-formed grasp outright (zero-norm quaternion, width outside
+    (0, ``MAX_WIDTH``], position off the table workspace); then why."""
+    pos = np.asarray(g.position, dtype=np.float64)
+    q = np.asarray(g.quaternion, dtype=np.float64)
     if np.linalg.norm(q) < 1e-6:
         return "zero-norm quaternion"
     if not 0.0 < g.width <= MAX_WIDTH + 1e-9:
@@ -64,6 +89,12 @@ def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
     if not (x0 <= pos[0] <= x1 and y0 <= pos[1] <= y1 and z0 <= pos[2] <= z1):
         return f"grasp position {np.round(pos, 3).tolist()} is off the table workspace x{table.x_range} y{table.y_range} z{cfg.workspace_z}"
     return ""
+
+
+def validate_grasp(g: Grasp, table: TableConfig, cfg: GraspConfig) -> str:
+    """'' if the grasp row is well-formed (:func:`grasp_form_error`) and not refused outright
+    (:func:`precheck_grasp`), else why it is rejected."""
+    return grasp_form_error(g) or precheck_grasp(g, table, cfg)
 
 
 def grasp_hand_poses(g: Grasp, cfg: GraspConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -133,7 +164,7 @@ def flipped(g: Grasp) -> Grasp:
     return Grasp(np.asarray(g.position, dtype=np.float64).copy(), matrix_to_quat(T[:3, :3]), g.width)
 
 
-def plan_grasp(world, g: Grasp) -> GraspPlan | str:
+def plan_grasp(world: GraspingWorld, g: Grasp) -> GraspPlan | str:
     """Plan a validated grasp: a :class:`GraspPlan`, or why it is infeasible.
 
     With ``GraspConfig.try_flipped`` the grasp turned by 180 degrees about its approach axis (the same
@@ -147,7 +178,7 @@ def plan_grasp(world, g: Grasp) -> GraspPlan | str:
     return other if isinstance(other, GraspPlan) else f"{plan}; flipped by 180 degrees: {other}"
 
 
-def _plan_one(world, g: Grasp) -> GraspPlan | str:
+def _plan_one(world: GraspingWorld, g: Grasp) -> GraspPlan | str:
     cfg = world.config.grasp
     pre, hand_goal = grasp_hand_poses(g, cfg)
     top = lift_pose(hand_goal, cfg)
@@ -169,7 +200,7 @@ def _plan_one(world, g: Grasp) -> GraspPlan | str:
     return reasons[0] + more
 
 
-def _plan_arm_from(world, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> GraspPlan | str:
+def _plan_arm_from(world: GraspingWorld, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> GraspPlan | str:
     """The arm's whole grasp motion through one grasp configuration, or why it is infeasible."""
     arm = world.arm
     hit = arm.collisions(q_grasp, world.obstacles, width=width)[0]
@@ -195,7 +226,7 @@ def _plan_arm_from(world, q_grasp: np.ndarray, pre: np.ndarray, hand_goal: np.nd
     return GraspPlan(pre, hand_goal, top, width, transit=transit, approach=approach, lift_path=lift)
 
 
-def _check_hand_sweeps(world, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> str:
+def _check_hand_sweeps(world: GraspingWorld, pre: np.ndarray, hand_goal: np.ndarray, top: np.ndarray, width: float) -> str:
     """Free hand: '' when the approach (every 1 cm) and the lift (ignoring the target) are collision-free."""
     hand = world.hand
     others = [b for b in world.obstacles if b != world.target_id]
@@ -219,12 +250,12 @@ def _check_hand_sweeps(world, pre: np.ndarray, hand_goal: np.ndarray, top: np.nd
         hand.park()
 
 
-def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
+def execute_plan(world: GraspingWorld, plan: GraspPlan) -> tuple[Outcome, dict]:
     """Carry out a feasible plan and classify the outcome; details include the reason for every outcome."""
     cfg, dt, gripper = world.config.grasp, world.config.time_step, world.hand_driver
     details: dict = {}
     if world.arm is not None:
-        rep = world.arm.follow(plan.transit, world._step1, dt, watch=world.body_ids)
+        rep = world.arm.follow(plan.transit, world.step, dt, watch=world.body_ids)
         if rep.disturbed:
             details["transit"] = "the arm touched the scene on the way to the pre-grasp"
     else:
@@ -233,7 +264,7 @@ def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
     watch = ContactWatch(world.client, gripper, world.target_id)
 
     def stepw() -> None:
-        world._step1()
+        world.step()
         watch.check()
 
     z0 = p.getBasePositionAndOrientation(world.target_id, physicsClientId=world.client)[0][2]
@@ -251,7 +282,7 @@ def execute_plan(world, plan: GraspPlan) -> tuple[Outcome, dict]:
     return outcome, details
 
 
-def _move(world, goal: np.ndarray, path: np.ndarray | None, step: Callable[[], None]) -> None:
+def _move(world: GraspingWorld, goal: np.ndarray, path: np.ndarray | None, step: Callable[[], None]) -> None:
     """Straight hand motion at the grasp speed: along the planned joint path (arm) or the constraint (hand)."""
     speed = world.config.grasp.approach_speed
     if path is None:

@@ -23,8 +23,8 @@ from gymnasium.envs.registration import registry as _registry
 
 from activegrasp_env.ids import VIEW_SELECTION_ENV_IDS
 
-from .view_selection import (ObservationEncoder, ViewSelectionEnv, area_downsample, centroid_from_candidates,
-                             generate_scenes, make_view_selection_env, observation_space)
+from .view_selection import (ObservationEncoder, ViewSelectionEnv, area_downsample, generate_scenes,
+                             make_view_selection_env, observation_space)
 
 VIEW_SELECTION_IDS = VIEW_SELECTION_ENV_IDS
 """object set -> view-selection env id (:data:`activegrasp_env.ids.VIEW_SELECTION_ENV_IDS`)."""
@@ -32,5 +32,5 @@ for _set, _id in VIEW_SELECTION_IDS.items():
     if _id not in _registry:
         _register(id=_id, entry_point="policies.rl.view_selection:make_view_selection_env", kwargs={"object_set": _set})
 
-__all__ = ["ObservationEncoder", "VIEW_SELECTION_IDS", "ViewSelectionEnv", "area_downsample", "centroid_from_candidates",
-           "generate_scenes", "make_view_selection_env", "observation_space"]
+__all__ = ["ObservationEncoder", "VIEW_SELECTION_IDS", "ViewSelectionEnv", "area_downsample", "generate_scenes",
+           "make_view_selection_env", "observation_space"]
