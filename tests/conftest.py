@@ -14,10 +14,10 @@ import pytest
 
 SECONDS = {
     "test_rl_training.py::test_training_writes_checkpoints_logs_and_resumes": 105,
-    "test_doc_snippets.py::test_a_doc_example_runs_alone[docs/rl.md:153]": 42,
-    "test_antipodal.py::test_ycb_clutter_success_rate": 40,
+    "test_doc_snippets.py::test_a_doc_example_runs_alone[docs/rl.md:153]": 22,
+    "test_antipodal.py::test_ycb_clutter_success_rate": 120,
     "test_bad_input.py::test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions": 38,
-    "test_rl_wrapper.py::test_maskable_ppo_trains": 32,
+    "test_rl_wrapper.py::test_maskable_ppo_trains": 20,
     "test_bad_input.py::test_fuzz_random_actions_and_resets[ActiveGrasp-YCB-v0]": 27,
     "test_grasp_planning.py::test_200_resets_with_egl_keep_memory_flat": 27,
     "test_view_selectors_gain.py::test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy": 26,

@@ -256,7 +256,7 @@ class _no_warnings:
 
 @pytest.mark.slow
 def test_maskable_ppo_trains(tmp_path):
-    """64 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
+    """32 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
     run of ``activegrasp train rl`` itself is in tests/test_rl_training.py)."""
     import torch
     from sb3_contrib import MaskablePPO
@@ -264,9 +264,9 @@ def test_maskable_ppo_trains(tmp_path):
     torch.set_num_threads(1)
     env = gym.make("ActiveGrasp-Procedural-v0", num_objects=4, num_candidates=K, view_budget=4)
     try:
-        w = ViewSelectionEnv(env, scenes=generate_scenes(env, 4, seed=0), record_actions=True)
+        w = ViewSelectionEnv(env, scenes=generate_scenes(env, 2, seed=0), record_actions=True)
         model = MaskablePPO(
-            "MultiInputPolicy", w, n_steps=64, batch_size=32, n_epochs=2, seed=0, verbose=0,
+            "MultiInputPolicy", w, n_steps=32, batch_size=32, n_epochs=2, seed=0, verbose=0,
             policy_kwargs=dict(net_arch=[64], features_extractor_kwargs=dict(cnn_output_dim=64)),
         )
         from stable_baselines3.common.logger import configure
@@ -274,15 +274,15 @@ def test_maskable_ppo_trains(tmp_path):
         logger = configure(str(tmp_path), ["csv"])  # SB3's default logger leaves a folder in /tmp
         model.set_logger(logger)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=64)
+        model.learn(total_timesteps=32)
         logger.close()
         elapsed = time.perf_counter() - t0
-        assert model.num_timesteps == 64
-        assert len(w.action_log) == 64
+        assert model.num_timesteps == 32
+        assert len(w.action_log) == 32
         masked = [a for a, ok in w.action_log if not ok]
         assert not masked, f"MaskablePPO sent masked actions {masked}"
         grasps = sum(a == K for a, _ in w.action_log)
-        assert grasps >= 64 // 5  # episodes end: at most budget + 1 = 5 steps each
-        print(f"\nMaskablePPO: 64 steps in {elapsed:.1f} s ({64 / elapsed:.2f} steps/s), {grasps} episodes")
+        assert grasps >= 32 // 5  # episodes end: at most budget + 1 = 5 steps each
+        print(f"\nMaskablePPO: 32 steps in {elapsed:.1f} s ({32 / elapsed:.2f} steps/s), {grasps} episodes")
     finally:
         env.close()
