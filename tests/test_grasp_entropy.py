@@ -73,3 +73,39 @@ def test_entropy_and_shape_checks():
         assert "one shape" in str(e)
     else:
         raise AssertionError("shape mismatch accepted")
+
+
+def test_half_batch_products_estimate_the_gain_without_bias_and_the_square_does_not():
+    """I = 1/2 sum_j grad_eta_j^2 r_j on the toy model, exact grad from finite differences of the quadrature:
+    over many batches of exact samples the mean of the half-batch products converges to I, while the squared
+    whole-batch gradient overshoots it by its variance (the bias the ``"split"`` estimate removes)."""
+    from policies.views.grasp_entropy import half_batch_gradients
+
+    w0 = torch.tensor([0.4, -0.3], dtype=torch.float64)
+    r = torch.tensor([1.0, 2.0], dtype=torch.float64)  # the views' variance reductions, fixed
+    exact = float(0.5 * (_fd(w0) ** 2 * r).sum())
+    gen = torch.Generator().manual_seed(1)
+    squared, split = [], []
+    for _ in range(1500):
+        g = w0[0] + torch.exp(w0[1]) * torch.randn(16, generator=gen, dtype=torch.float64)  # exact p(g | w0)
+        w = w0.clone().requires_grad_(True)
+        h, energy = _toy(g, w)
+        (full,) = torch.autograd.grad(entropy_gradient_objective(h, energy), w, retain_graph=True)
+        g_a, g_b = half_batch_gradients(h, energy, w)
+        squared.append(float(0.5 * (full ** 2 * r).sum()))
+        split.append(float(0.5 * (g_a * g_b * r).sum()))
+    sq, sp = torch.tensor(squared), torch.tensor(split)
+    se_sq, se_sp = float(sq.std() / math.sqrt(len(sq))), float(sp.std() / math.sqrt(len(sp)))
+    assert abs(float(sp.mean()) - exact) < 4 * se_sp, (float(sp.mean()), exact, se_sp)
+    assert float(sq.mean()) - exact > 4 * se_sq, (float(sq.mean()), exact, se_sq)
+
+
+def test_half_batch_gradients_need_four_grasps():
+    import pytest
+
+    from policies.views.grasp_entropy import half_batch_gradients
+
+    w = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    h, energy = _toy(torch.zeros(3, dtype=torch.float64), w)
+    with pytest.raises(ValueError, match="need at least 4 grasps"):
+        half_batch_gradients(h, energy, w)

@@ -69,7 +69,7 @@ def test_registry_names_and_construction():
 
 
 def test_unknown_name_says_did_you_mean_and_lists_the_names():
-    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-means', 'breyer'"):
+    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-means', 'activegrasp-ref', 'breyer'"):
         make_selector("fisher_rf")
     with pytest.raises(ValueError, match="did you mean 'breyer'"):  # SelectorNotFoundError is a ValueError
         make_selector("Breier")
@@ -130,7 +130,7 @@ def test_view_speed_specs_take_a_grasp_checkpoint_for_activegrasp_only(tmp_path)
     sel = build_selector(f"activegrasp={ROOT / 'assets' / 'models' / 'ebm_ycbcal.pt'}")
     assert sel.name == "activegrasp" and sel.config.checkpoint.endswith("ebm_ycbcal.pt")
     assert sel.model.calibration_temperature == pytest.approx(2.507, abs=1e-3)  # that file's T_cal (ebm.pt: 1.571)
-    with pytest.raises(ValueError, match="only activegrasp, activegrasp-means take"):
+    with pytest.raises(ValueError, match="only activegrasp, activegrasp-means, activegrasp-ref take"):
         build_selector("fisherrf=x.pt")
     with pytest.raises(FileNotFoundError, match="no checkpoint file"):
         build_selector(f"activegrasp={tmp_path / 'missing.pt'}")

@@ -65,7 +65,8 @@ class ActiveGraspSelector(MapSelector):
             model = load_model(self.config.checkpoint or DEFAULT_CHECKPOINT)
         self.model = model
         self.last_info: dict = {}
-        """eta and the mean p_S of the sampled grasps at the last decision."""
+        """eta and the mean p_S of the sampled grasps at the last decision; with the ``"split"`` gradient estimate
+        also ``half_cosine``, the cosine between the two half batches' gradients (1: no sampling noise)."""
         self._decision = 0
 
     def reset(self, seed: int | None = None) -> None:
@@ -95,7 +96,7 @@ class ActiveGraspSelector(MapSelector):
             torch.set_num_threads(old)
         self._decision += 1
         scores[mask] = gain
-        self.last_info = {"eta": info["eta"], "mean_p_success": info["mean_p_success"]}
+        self.last_info = {k: info[k] for k in ("eta", "mean_p_success", "half_cosine") if k in info}
         self.last_timings = {"map_update": t1 - t0, **{k: info[k] for k in ("grasp_sampling", "grad_eta", "fisher", "gain")}}
         return scores
 
@@ -112,4 +113,19 @@ class ActiveGraspMeansSelector(ActiveGraspSelector):
     def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
         if config is None:
             config = ActiveGraspConfig(gain=GainConfig(lambda_parameters=("means",)))
+        super().__init__(config, model, **overrides)
+
+
+class ActiveGraspReferenceSelector(ActiveGraspSelector):
+    """ActiveGrasp as the authors' reference code computes it (:meth:`GainConfig.reference`): the grasp term on
+    the means only, lambda = 1e-4 as the prior precision of H_D (no lambda I term in the grasp Hessian), the
+    Fisher of the means from RGB + depth, no visibility mask; with the corrected sign of grad_eta and the
+    unbiased half-batch estimate of grad_eta^2 (``last_info["half_cosine"]`` reports its noise). The printed
+    Eq. 9 stays the ``activegrasp`` selector until the benchmark rows of both are run (issue 30)."""
+
+    name = "activegrasp-ref"
+
+    def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
+        if config is None:
+            config = ActiveGraspConfig(gain=GainConfig.reference())
         super().__init__(config, model, **overrides)

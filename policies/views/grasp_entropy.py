@@ -31,14 +31,16 @@ def bernoulli_entropy(p: torch.Tensor) -> torch.Tensor:
 
 
 def entropy_gradient_objective(h: torch.Tensor, energy: torch.Tensor, weights: torch.Tensor | None = None,
-                               paper_sign: bool = False) -> torch.Tensor:
+                               paper_sign: bool = False, unbiased: bool = False) -> torch.Tensor:
     """Scalar S(w) with grad_w S = E[grad h] - Cov(h, grad E) over the sampled grasps.
 
     ``h`` (G,): entropy of each grasp's success probability, ``energy`` (G,): the energy E(g, w) whose
     Boltzmann distribution the grasps were drawn from, both as differentiable functions of w at fixed grasps.
     ``weights`` (G,) (default uniform, normalised here): importance or quadrature weights of the grasps.
     ``paper_sign=True`` gives the paper's printed (wrong) estimator E[grad h] - E[h grad E] - E[h] E[grad E];
-    it exists only so the tests can show that it fails.
+    it exists only so the tests can show that it fails. ``unbiased=True`` (uniform weights only) scales the
+    covariance by G / (G - 1), the unbiased sample covariance, so the estimate's mean is grad eta exactly (the
+    default divides by G, biased by -Cov / G: negligible at 512 grasps, not at a handful).
     """
     if h.shape != energy.shape or h.ndim != 1:
         raise ValueError(f"h and energy must be (G,) tensors of one shape, got {tuple(h.shape)} and {tuple(energy.shape)}")
@@ -46,4 +48,27 @@ def entropy_gradient_objective(h: torch.Tensor, energy: torch.Tensor, weights: t
     hd = h.detach()
     h_mean = (w * hd).sum()
     centred = hd + h_mean if paper_sign else hd - h_mean
+    if unbiased:
+        if weights is not None or len(h) < 2:
+            raise ValueError("unbiased=True needs uniform weights and at least 2 grasps")
+        centred = centred * (len(h) / (len(h) - 1))
     return (w * h).sum() - (w * centred * energy).sum()
+
+
+def half_batch_gradients(h: torch.Tensor, energy: torch.Tensor, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(g_A, g_B): the gradient estimate of :func:`entropy_gradient_objective` w.r.t. ``inputs`` from each half of
+    the sampled grasps (the first and the second ``G // 2``; an odd last grasp is left out).
+
+    Each half's estimate uses the unbiased sample covariance, so its mean is grad_eta; the halves are independent
+    draws, so ``g_A * g_B`` is an **unbiased** estimate of grad_eta^2, entry by entry,
+    where the square of the whole batch's estimate is biased upward by its own variance (E[g^2] = grad^2 +
+    Var[g]); with grasp-entropy gradients that variance is most of the square. Their cosine measures the noise.
+    """
+    n = len(h) // 2
+    if n < 2:
+        raise ValueError(f"need at least 4 grasps to split into halves of 2 or more, got {len(h)}")
+    s_a = entropy_gradient_objective(h[:n], energy[:n], unbiased=True)
+    s_b = entropy_gradient_objective(h[n:2 * n], energy[n:2 * n], unbiased=True)
+    (g_a,) = torch.autograd.grad(s_a, inputs, retain_graph=True)
+    (g_b,) = torch.autograd.grad(s_b, inputs)
+    return g_a, g_b

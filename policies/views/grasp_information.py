@@ -33,7 +33,11 @@ from ..perception.gaussian_map.config import FisherConfig, PointsConfig
 from ..perception.gaussian_map.fisher import candidate_fisher, training_precision
 from ..perception.gaussian_map.gaussians import PARAM_NAMES
 from ..perception.gaussian_map.points import grasp_points
-from .grasp_entropy import bernoulli_entropy, entropy_gradient_objective
+from .grasp_entropy import bernoulli_entropy, entropy_gradient_objective, half_batch_gradients
+
+
+GRADIENT_SQUARES = ("squared", "split")
+"""Estimates of grad_eta_j^2 (:attr:`GainConfig.gradient_square`)."""
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,11 @@ class GainConfig:
     """How the grasp model's input points are drawn from the map."""
     sampler: SamplerConfig = field(default_factory=SamplerConfig)
     """Langevin sampling of the grasps that estimate grad_eta (512 by default)."""
+    gradient_square: str = "squared"
+    """How grad_eta_j^2 is estimated from the sampled grasps: ``"squared"`` squares the whole batch's gradient
+    (biased upward by its own variance, the paper's and the reference code's estimate); ``"split"`` multiplies the
+    gradients of two independent half batches, entry by entry (unbiased; :func:`.grasp_entropy.half_batch_gradients`),
+    and reports their cosine as ``half_cosine``."""
     lambda_parameters: tuple[str, ...] | None = None
     """The map parameters the lambda I term runs over: None for every one (the paper's form, the default), or
     a subset of ``PARAM_NAMES``. On our maps the opacity logits' term outweighs the grasp term by about six
@@ -55,7 +64,20 @@ class GainConfig:
     ranking is the lambda term's alone and the grasp model has no say (``python -m experiments.gain_terms``,
     ``docs/views/activegrasp.md``); ``("means",)`` keeps lambda only where grad_eta lives."""
 
+    @staticmethod
+    def reference(**overrides) -> "GainConfig":
+        """The form the authors' reference code computes, not the printed Eq. 9: I(x) = 1/2 sum over the means of
+        grad_eta_j^2 (1/(H_D,j + lambda) - 1/(H_D,j + H_x,j + lambda)), i.e. no lambda term in the grasp Hessian,
+        lambda = 1e-4 as the prior precision of H_D, the Fisher of the means only (RGB + depth) and no visibility
+        mask; with our corrected sign of grad_eta and, by default, the unbiased ``"split"`` estimate of its square."""
+        base = {"hessian_lambda": 0.0, "gradient_square": "split",
+                "fisher": FisherConfig.activegrasp(all_params=False, prior_precision=1e-4, min_visibility=0.0)}
+        return GainConfig(**{**base, **overrides})
+
     def __post_init__(self) -> None:
+        if self.gradient_square not in GRADIENT_SQUARES:
+            raise ValueError(f"gradient_square must be one of {list(GRADIENT_SQUARES)}, got {self.gradient_square!r}"
+                             f"{did_you_mean(str(self.gradient_square), GRADIENT_SQUARES)}")
         if self.lambda_parameters is None:
             return
         if isinstance(self.lambda_parameters, str) or not self.lambda_parameters:
@@ -77,7 +99,9 @@ def model_points(gmap, cfg: PointsConfig, means: torch.Tensor) -> tuple[torch.Te
 
 
 def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0) -> tuple[torch.Tensor, dict]:
-    """(grad_eta w.r.t. the means (N, 3), info) with info = {eta, mean p_S, timings}."""
+    """(grad_eta w.r.t. the means (N, 3), info) with info = {eta, mean p_S, timings}; with
+    ``cfg.gradient_square == "split"`` also info["g2"], the unbiased half-batch product estimate of grad_eta^2
+    (N, 3), and info["half_cosine"], the cosine between the two half-batch gradients."""
     t0 = time.perf_counter()
     means = gmap.means.detach().to(torch.float32).clone().requires_grad_(True)
     pts, _ = model_points(gmap, cfg.points, means)
@@ -95,17 +119,25 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
     calibrated = getattr(model, "calibrated_log_probs", None)
     p_s = calibrated(scene, T, width, sigma)[0].exp()[0] if calibrated else log_ps.exp()[0]  # the reported p_S
     h = bernoulli_entropy(p_s)
-    (grad,) = torch.autograd.grad(entropy_gradient_objective(h, -log_ps[0]), means)
+    extra: dict = {}
+    if cfg.gradient_square == "split":
+        g_a, g_b = half_batch_gradients(h, -log_ps[0], means)
+        grad = 0.5 * (g_a + g_b)
+        cos = torch.nn.functional.cosine_similarity(g_a.reshape(1, -1), g_b.reshape(1, -1))[0]
+        extra = {"g2": (g_a * g_b).detach().to(gmap.dtype), "half_cosine": float(cos)}
+    else:
+        (grad,) = torch.autograd.grad(entropy_gradient_objective(h, -log_ps[0]), means)
     t2 = time.perf_counter()
     return grad.detach().to(gmap.dtype), {"eta": float(h.detach().mean()), "mean_p_success": float(p_s.detach().mean()),
-                                 "grasp_sampling": t1 - t0, "grad_eta": t2 - t1}
+                                          "grasp_sampling": t1 - t0, "grad_eta": t2 - t1, **extra}
 
 
 def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, torch.Tensor], grad_means: torch.Tensor,
-                     hessian_lambda: float = 1e-4, lambda_parameters: tuple[str, ...] | None = None) -> torch.Tensor:
+                     hessian_lambda: float = 1e-4, lambda_parameters: tuple[str, ...] | None = None,
+                     g2: torch.Tensor | None = None) -> torch.Tensor:
     """(V,) I(x) for candidate Fishers ``candidate`` (tensors leading with V) given H_D ``precision`` and
     grad_eta on the means (N, 3) (zero on every other parameter); the lambda term over ``lambda_parameters``
-    (None: every parameter)."""
+    (None: every parameter). ``g2`` (N, 3): an estimate of grad_eta^2 to use instead of ``grad_means ** 2``."""
     mask = precision.get("constrained")
     total = None
     for name in PARAM_NAMES:
@@ -113,9 +145,9 @@ def information_gain(candidate: dict[str, torch.Tensor], precision: dict[str, to
             continue
         hd, hx = precision[name][None], candidate[name]
         reduction = 1.0 / hd - 1.0 / (hd + hx)
-        g2 = (grad_means ** 2)[None] if name == "means" else torch.zeros_like(hd)
+        sq = ((grad_means ** 2) if g2 is None else g2)[None] if name == "means" else torch.zeros_like(hd)
         lam = hessian_lambda if lambda_parameters is None or name in lambda_parameters else 0.0
-        r = (g2 + lam) * reduction
+        r = (sq + lam) * reduction
         if mask is not None:
             r = r * (mask[None, :, None] if r.ndim == 3 else mask[None])
         s = 0.5 * r.reshape(r.shape[0], -1).sum(1)
@@ -136,6 +168,6 @@ def activegrasp_scores(model, gmap, taken_views, candidate_poses: np.ndarray, in
     hd = training_precision(gmap, taken_views, cfg.fisher, render_cfg)
     hx = candidate_fisher(gmap, candidate_poses, intrinsics, cfg.fisher, render_cfg)
     t1 = time.perf_counter()
-    gain = information_gain(hx, hd, grad, cfg.hessian_lambda, cfg.lambda_parameters)
+    gain = information_gain(hx, hd, grad, cfg.hessian_lambda, cfg.lambda_parameters, info.pop("g2", None))
     info.update(fisher=t1 - t0, gain=time.perf_counter() - t1)
     return gain.detach().double().numpy(), info

@@ -10,6 +10,8 @@ name                  class                                               module
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
 ``activegrasp``       ``ActiveGraspSelector``                             ``policies.views.activegrasp``
 ``activegrasp-means`` ``ActiveGraspMeansSelector`` (lambda on the means)  ``policies.views.activegrasp``
+``activegrasp-ref``   ``ActiveGraspReferenceSelector`` (the authors' run   ``policies.views.activegrasp``
+                      form, unbiased grad_eta^2)
 ``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent;
                                                                           ``rl:rl_main``: the shipped one)
 ====================  ==================================================  ==========================================
@@ -44,6 +46,7 @@ SELECTORS: Registry[ViewSelector] = Registry(
         "breyer": Entry("policies.views.breyer:BreyerSelector"),
         "activegrasp": Entry("policies.views.activegrasp:ActiveGraspSelector"),
         "activegrasp-means": Entry("policies.views.activegrasp:ActiveGraspMeansSelector"),
+        "activegrasp-ref": Entry("policies.views.activegrasp:ActiveGraspReferenceSelector"),
     })
 """The view selectors by name (:class:`policies.registry.Registry`)."""
 
