@@ -146,3 +146,18 @@ def test_scores_on_a_synthetic_map_are_finite_with_timings():
         s, info = activegrasp_scores(ToyGraspModel(1.0), gmap, [top], poses, k, cfg)
     assert s.shape == (3,) and np.isfinite(s).all() and (s > 0).all()
     assert {"grasp_sampling", "grad_eta", "fisher", "gain", "eta"} <= set(info)
+
+
+def test_the_reference_form_is_what_the_authors_ran():
+    from policies.views.grasp_information import GainConfig
+
+    ref = GainConfig.reference()
+    assert ref.hessian_lambda == 0.0 and ref.gradient_square == "split" and ref.energy_scale == 2.0
+    assert not ref.fisher.all_params and ref.fisher.prior_precision == 1e-4 and ref.fisher.min_visibility == 0.0
+    assert ref.fisher.w_rgb == 1.0 and ref.fisher.w_depth == 1.0
+    default = GainConfig()  # the printed Eq. 9, as the recorded activegrasp rows ran it
+    assert default.hessian_lambda == 1e-4 and default.gradient_square == "squared" and default.energy_scale == 1.0
+    with pytest.raises(ValueError, match=r"gradient_square must be one of \['squared', 'split'\], got 'splt' \(did you mean 'split'\?\)"):
+        GainConfig(gradient_square="splt")
+    with pytest.raises(ValueError, match="energy_scale must be a number > 0"):
+        GainConfig(energy_scale=0)

@@ -57,6 +57,12 @@ class GainConfig:
     (biased upward by its own variance, the paper's and the reference code's estimate); ``"split"`` multiplies the
     gradients of two independent half batches, entry by entry (unbiased; :func:`.grasp_entropy.half_batch_gradients`),
     and reports their cosine as ``half_cosine``."""
+    energy_scale: float = 1.0
+    """The sampled grasps are taken as drawn from exp(-energy_scale * E_S) in the gradient estimator (E_S = -log of
+    the uncalibrated p_S). The Langevin step of :mod:`policies.grasping.ebm.sampler` (drift a^2 grad E_S, noise a)
+    is the Euler step of a diffusion whose stationary law is exp(-2 E_S), so 2.0 is what the sampler targets
+    (before its noise-free refinement steps); 1.0, the value the paper's derivation assumes, is kept for the
+    ``activegrasp`` rows already recorded."""
     lambda_parameters: tuple[str, ...] | None = None
     """The map parameters the lambda I term runs over: None for every one (the paper's form, the default), or
     a subset of ``PARAM_NAMES``. On our maps the opacity logits' term outweighs the grasp term by about six
@@ -69,12 +75,15 @@ class GainConfig:
         """The form the authors' reference code computes, not the printed Eq. 9: I(x) = 1/2 sum over the means of
         grad_eta_j^2 (1/(H_D,j + lambda) - 1/(H_D,j + H_x,j + lambda)), i.e. no lambda term in the grasp Hessian,
         lambda = 1e-4 as the prior precision of H_D, the Fisher of the means only (RGB + depth) and no visibility
-        mask; with our corrected sign of grad_eta and, by default, the unbiased ``"split"`` estimate of its square."""
-        base = {"hessian_lambda": 0.0, "gradient_square": "split",
+        mask; with our corrected sign of grad_eta, by default the unbiased ``"split"`` estimate of its square, and
+        ``energy_scale=2``, the distribution the Langevin sampler actually targets."""
+        base = {"hessian_lambda": 0.0, "gradient_square": "split", "energy_scale": 2.0,
                 "fisher": FisherConfig.activegrasp(all_params=False, prior_precision=1e-4, min_visibility=0.0)}
         return GainConfig(**{**base, **overrides})
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.energy_scale, (int, float)) and self.energy_scale > 0):
+            raise ValueError(f"energy_scale must be a number > 0, got {self.energy_scale!r}")
         if self.gradient_square not in GRADIENT_SQUARES:
             raise ValueError(f"gradient_square must be one of {list(GRADIENT_SQUARES)}, got {self.gradient_square!r}"
                              f"{did_you_mean(str(self.gradient_square), GRADIENT_SQUARES)}")
@@ -119,14 +128,15 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
     calibrated = getattr(model, "calibrated_log_probs", None)
     p_s = calibrated(scene, T, width, sigma)[0].exp()[0] if calibrated else log_ps.exp()[0]  # the reported p_S
     h = bernoulli_entropy(p_s)
+    energy = -log_ps[0] if cfg.energy_scale == 1.0 else -cfg.energy_scale * log_ps[0]
     extra: dict = {}
     if cfg.gradient_square == "split":
-        g_a, g_b = half_batch_gradients(h, -log_ps[0], means)
+        g_a, g_b = half_batch_gradients(h, energy, means)
         grad = 0.5 * (g_a + g_b)
         cos = torch.nn.functional.cosine_similarity(g_a.reshape(1, -1), g_b.reshape(1, -1))[0]
         extra = {"g2": (g_a * g_b).detach().to(gmap.dtype), "half_cosine": float(cos)}
     else:
-        (grad,) = torch.autograd.grad(entropy_gradient_objective(h, -log_ps[0]), means)
+        (grad,) = torch.autograd.grad(entropy_gradient_objective(h, energy), means)
     t2 = time.perf_counter()
     return grad.detach().to(gmap.dtype), {"eta": float(h.detach().mean()), "mean_p_success": float(p_s.detach().mean()),
                                           "grasp_sampling": t1 - t0, "grad_eta": t2 - t1, **extra}
