@@ -161,3 +161,5 @@ def test_the_reference_form_is_what_the_authors_ran():
         GainConfig(gradient_square="splt")
     with pytest.raises(ValueError, match="energy_scale must be a number > 0"):
         GainConfig(energy_scale=0)
+    with pytest.raises(ValueError, match="gradient_folds must be an integer >= 2, got 1"):
+        GainConfig(gradient_folds=1)

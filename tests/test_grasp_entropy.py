@@ -100,6 +100,43 @@ def test_half_batch_products_estimate_the_gain_without_bias_and_the_square_does_
     assert float(sq.mean()) - exact > 4 * se_sq, (float(sq.mean()), exact, se_sq)
 
 
+def test_fold_u_statistic_is_unbiased_and_less_noisy_than_the_half_batch_product():
+    """The U-statistic over 8 folds (``GainConfig.gradient_folds=8``) also converges to the exact gain on the toy
+    model, from the same batches as the half-batch product, with a smaller spread."""
+    from policies.views.grasp_entropy import fold_gradients, unbiased_square
+
+    w0 = torch.tensor([0.4, -0.3], dtype=torch.float64)
+    r = torch.tensor([1.0, 2.0], dtype=torch.float64)
+    exact = float(0.5 * (_fd(w0) ** 2 * r).sum())
+    gen = torch.Generator().manual_seed(2)
+    two, eight = [], []
+    for _ in range(800):
+        g = w0[0] + torch.exp(w0[1]) * torch.randn(32, generator=gen, dtype=torch.float64)
+        w = w0.clone().requires_grad_(True)
+        h, energy = _toy(g, w)
+        f8 = fold_gradients(h, energy, w, 8)
+        f2 = torch.stack([f8[:4].mean(0), f8[4:].mean(0)])  # the same grasps as two halves
+        two.append(float(0.5 * (unbiased_square(f2) * r).sum()))
+        eight.append(float(0.5 * (unbiased_square(f8) * r).sum()))
+    t2, t8 = torch.tensor(two), torch.tensor(eight)
+    se8 = float(t8.std() / math.sqrt(len(t8)))
+    assert abs(float(t8.mean()) - exact) < 4 * se8, (float(t8.mean()), exact, se8)
+    assert float(t8.std()) < float(t2.std()), (float(t8.std()), float(t2.std()))
+
+
+def test_fold_gradients_check_their_input():
+    import pytest
+
+    from policies.views.grasp_entropy import fold_gradients
+
+    w = torch.zeros(2, dtype=torch.float64, requires_grad=True)
+    h, energy = _toy(torch.zeros(10, dtype=torch.float64), w)
+    with pytest.raises(ValueError, match="folds must be an integer >= 2"):
+        fold_gradients(h, energy, w, 1)
+    with pytest.raises(ValueError, match="need at least 12 grasps"):
+        fold_gradients(h, energy, w, 6)
+
+
 def test_half_batch_gradients_need_four_grasps():
     import pytest
 

@@ -62,14 +62,16 @@ def test_registry_names_and_construction():
     assert make_selector("breyer", downsample=4).config.downsample == 4
     means = make_selector("activegrasp-means", threads=1)  # the variant: lambda on the means only, overrides still apply
     assert means.name == "activegrasp-means" and means.config.gain.lambda_parameters == ("means",)
-    assert means.config.threads == 1 and make_selector("activegrasp").config.gain.lambda_parameters is None
+    assert means.config.threads == 1 and make_selector("activegrasp-eq9").config.gain.lambda_parameters is None
+    assert make_selector("activegrasp-eq9").config.gain.hessian_lambda == 1e-4  # the printed Eq. 9
+    assert make_selector("activegrasp").config.gain.hessian_lambda == 0.0  # the form the authors ran
     assert selector_class("policies.views.random:RandomViewSelector") is RandomViewSelector  # by import path
     with pytest.raises(TypeError, match="could not construct selector 'random'"):
         make_selector("random", no_such_option=1)
 
 
 def test_unknown_name_says_did_you_mean_and_lists_the_names():
-    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-means', 'activegrasp-ref', 'breyer'"):
+    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-eq9', 'activegrasp-means', 'breyer'"):
         make_selector("fisher_rf")
     with pytest.raises(ValueError, match="did you mean 'breyer'"):  # SelectorNotFoundError is a ValueError
         make_selector("Breier")
@@ -130,7 +132,7 @@ def test_view_speed_specs_take_a_grasp_checkpoint_for_activegrasp_only(tmp_path)
     sel = build_selector(f"activegrasp={ROOT / 'assets' / 'models' / 'ebm_ycbcal.pt'}")
     assert sel.name == "activegrasp" and sel.config.checkpoint.endswith("ebm_ycbcal.pt")
     assert sel.model.calibration_temperature == pytest.approx(2.507, abs=1e-3)  # that file's T_cal (ebm.pt: 1.571)
-    with pytest.raises(ValueError, match="only activegrasp, activegrasp-means, activegrasp-ref take"):
+    with pytest.raises(ValueError, match="only activegrasp, activegrasp-eq9, activegrasp-means take"):
         build_selector("fisherrf=x.pt")
     with pytest.raises(FileNotFoundError, match="no checkpoint file"):
         build_selector(f"activegrasp={tmp_path / 'missing.pt'}")
@@ -335,14 +337,14 @@ def test_fisherrf_runs_a_full_episode():
 
 
 # ------------------------------------------------------------------------------------------------ ActiveGrasp
-def test_activegrasp_prefers_the_hidden_side_with_the_shipped_model():
-    """The shipped grasp model on a map of the synthetic sphere seen from one side: the candidates that see its
-    hidden side bring more information about the grasp distribution than those that re-see the seen side."""
-    from policies.views.activegrasp import ActiveGraspSelector
+def test_activegrasp_eq9_prefers_the_hidden_side_with_the_shipped_model():
+    """The printed Eq. 9 with the shipped grasp model on a map of the synthetic sphere seen from one side: the
+    candidates that see its hidden side bring more information than those that re-see the seen side."""
+    from policies.views.activegrasp import ActiveGraspEq9Selector
 
     cand = [0, 10, 160, 180, 200]
     obs = _sphere_observation([0, 20], cand)
-    sel = ActiveGraspSelector()
+    sel = ActiveGraspEq9Selector()
     sel.reset(seed=0)
     s = dict(zip(cand, sel.score(obs)))
     assert set(sel.last_timings) == {"map_update", "grasp_sampling", "grad_eta", "fisher", "gain"}
@@ -351,9 +353,28 @@ def test_activegrasp_prefers_the_hidden_side_with_the_shipped_model():
     # the hidden side ranks first (the margin is smaller than FisherRF's: lambda weights every parameter alike,
     # and re-seeing the seen side still shrinks the variance of its weakly constrained ones)
     assert min(s[160], s[180], s[200]) > max(s[0], s[10]), s
-    again = ActiveGraspSelector(model=sel.model)
+    again = ActiveGraspEq9Selector(model=sel.model)
     again.reset(seed=0)
     assert np.array_equal(again.score(_sphere_observation([0, 20], cand)), np.array(list(s.values())))  # seeded: same scores
+
+
+def test_activegrasp_default_is_the_run_form_and_reports_its_noise():
+    """The default ``activegrasp`` (the authors' run form, unbiased half-batch grad_eta^2) scores the sphere's
+    candidates finitely, reproducibly for a seed, and reports the half-batch cosine. Its scores may be negative:
+    the unbiased estimate of a square is, where sampling noise dominates (on this map it does; see
+    docs/view_selectors.md, "Sampling noise")."""
+    from policies.views.activegrasp import ActiveGraspSelector
+    from policies.views.grasp_information import GainConfig
+
+    cand = [0, 10, 160, 180, 200]
+    sel = ActiveGraspSelector(threads=1)
+    assert sel.config.gain == GainConfig.reference()
+    sel.reset(seed=0)
+    s = sel.score(_sphere_observation([0, 20], cand))
+    assert np.isfinite(s).all() and -1.0 <= sel.last_info["half_cosine"] <= 1.0
+    again = ActiveGraspSelector(model=sel.model, threads=1)
+    again.reset(seed=0)
+    assert np.array_equal(again.score(_sphere_observation([0, 20], cand)), s)
 
 
 @pytest.mark.slow

@@ -38,7 +38,7 @@ def default_selectors() -> list[str]:
     return [n for n in DEFAULT_ORDER if n in names] + [n for n in names if n not in DEFAULT_ORDER]
 
 
-CHECKPOINT_SELECTORS = ("activegrasp", "activegrasp-means", "activegrasp-ref")
+CHECKPOINT_SELECTORS = ("activegrasp", "activegrasp-eq9", "activegrasp-means")
 """Selectors that take a grasp-model checkpoint in a ``NAME=CHECKPOINT`` spec."""
 
 

@@ -6,7 +6,7 @@ batches, the half-batch cosine, and how often the best view survives a fresh bat
 The decisions are those of ``experiments.gain_terms``: ``ActiveGrasp-YCB-v0`` seeds 0..episodes-1, two decisions
 each (the second after taking the view the first batch chose). At each decision and for each grasp count, two
 batches (seeds s and s + 1) score every available candidate with ``GainConfig.reference(num_grasps=...)``;
-a line per (decision, grasp count) records both best views, the cosine of each batch's half gradients and the
+a line per (decision, grasp count, folds) records both best views, the cosine of each batch's half gradients and the
 times. Resumable: decisions already in the file are skipped.
 """
 from __future__ import annotations
@@ -34,15 +34,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--grasps", type=int, nargs="+", default=[512, 1024, 2048])
+    ap.add_argument("--folds", type=int, default=2, help="GainConfig.gradient_folds (2: the half-batch product)")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default="experiments/gain_noise/results/noise.jsonl")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    done = {(r["episode"], r["decision"], r["grasps"]) for r in read_jsonl(out)} if out.exists() else set()
+    done = ({(r["episode"], r["decision"], r["grasps"]) for r in read_jsonl(out) if r.get("folds", 2) == a.folds}
+            if out.exists() else set())
     torch.set_num_threads(a.threads)
     env = gym.make("ActiveGrasp-YCB-v0")
-    sel = make_selector("activegrasp-ref", threads=a.threads)
+    sel = make_selector("activegrasp", threads=a.threads)
     try:
         for ep in range(a.episodes):
             obs, _ = env.reset(seed=ep)
@@ -54,7 +56,7 @@ def main(argv: list[str] | None = None) -> int:
                 idx = np.flatnonzero(mask)
                 chosen = None
                 for n in a.grasps:
-                    cfg = GainConfig.reference()
+                    cfg = GainConfig.reference(gradient_folds=a.folds)
                     cfg = dataclasses.replace(cfg, sampler=dataclasses.replace(cfg.sampler, num_grasps=n))
                     runs = []
                     for b in range(2):
@@ -69,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
                     if (ep, decision, n) in done:
                         continue
                     rank_corr = float(np.corrcoef(np.argsort(np.argsort(runs[0][0])), np.argsort(np.argsort(runs[1][0])))[0, 1])
-                    rec = {"episode": ep, "decision": decision, "grasps": n, "best": best, "same_best": best[0] == best[1],
+                    rec = {"episode": ep, "decision": decision, "grasps": n, "folds": a.folds, "best": best, "same_best": best[0] == best[1],
                            "spearman": rank_corr, "half_cosine": [r[1]["half_cosine"] for r in runs],
                            "seconds": [round(r[2], 2) for r in runs], "candidates": int(mask.sum())}
                     with open(out, "a") as f:

@@ -94,7 +94,7 @@ def run(episodes: int, seed: int, log=print) -> list[dict]:
     import activegrasp_env  # noqa: F401
     from policies.views import make_selector
 
-    sel = make_selector("activegrasp")
+    sel = make_selector("activegrasp-eq9")
     env = gym.make("ActiveGrasp-YCB-v0")
     out = []
     try:

@@ -3,10 +3,15 @@ calibrated grasp distribution, through the Gaussian approximation of the map pos
 
 Per decision: the episode's Gaussian map is updated with the new views (:class:`.episode_map.MapSelector`);
 512 grasps are sampled from the calibrated energy model on the map's grasp points; grad_eta, the gradient of
-the grasp entropy w.r.t. the map, comes from one backward pass (with the **corrected sign** of the paper's
-Eq. 10, :mod:`.grasp_entropy`); H_D and the candidates' Fishers come from the compiled kernels; then
+the grasp entropy w.r.t. the map's means, comes from the two half batches' backward passes (with the
+**corrected sign** of the paper's Eq. 10, :mod:`.grasp_entropy`); H_D and the candidates' Fishers of the means
+come from the compiled kernels; then, as the authors' reference code computes it (:meth:`GainConfig.reference`),
 
-    I(x) = 1/2 sum_j (grad_eta_j^2 + lambda) (1 / H_D,j - 1 / (H_D,j + H_x,j))    (:mod:`.grasp_information`)
+    I(x) = 1/2 sum_j g2_j (1 / (H_D,j + lambda) - 1 / (H_D,j + H_x,j + lambda))    (:mod:`.grasp_information`)
+
+over the means, g2_j the unbiased half-batch estimate of grad_eta_j^2 and lambda = 1e-4 the prior precision.
+``activegrasp-eq9`` is the printed Eq. 9 (a lambda I term over every map parameter in the grasp Hessian), the
+form the benchmark's ``activegrasp`` rows ran before version 0.2.0.
 
 Example::
 
@@ -40,8 +45,10 @@ class ActiveGraspConfig:
 
     map: MapConfig = field(default_factory=MapConfig)
     """The Gaussian map (its training and rendering backend)."""
-    gain: GainConfig = field(default_factory=GainConfig)
-    """lambda (1e-4), the Fisher preset (RGB + depth, every parameter), the grasp points and the sampler (512 grasps)."""
+    gain: GainConfig = field(default_factory=GainConfig.reference)
+    """The gain: by default the authors' run form (:meth:`GainConfig.reference`: the Fisher of the means from RGB +
+    depth, prior precision 1e-4, no lambda I term, unbiased half-batch grad_eta^2, 512 grasps); ``GainConfig()``
+    is the printed Eq. 9 (``activegrasp-eq9``)."""
     checkpoint: str | None = None
     """The grasp model's checkpoint (None: the shipped ``assets/models/ebm.pt``)."""
     threads: int | None = None
@@ -49,7 +56,8 @@ class ActiveGraspConfig:
 
 
 class ActiveGraspSelector(MapSelector):
-    """Information gain of the calibrated grasp distribution (paper Eq. 8-10, sign corrected)."""
+    """Information gain of the calibrated grasp distribution (paper Eq. 8-10, sign corrected), in the form the
+    authors ran (:meth:`GainConfig.reference`); ``last_info["half_cosine"]`` reports the gradient's noise."""
 
     name = "activegrasp"
 
@@ -116,16 +124,17 @@ class ActiveGraspMeansSelector(ActiveGraspSelector):
         super().__init__(config, model, **overrides)
 
 
-class ActiveGraspReferenceSelector(ActiveGraspSelector):
-    """ActiveGrasp as the authors' reference code computes it (:meth:`GainConfig.reference`): the grasp term on
-    the means only, lambda = 1e-4 as the prior precision of H_D (no lambda I term in the grasp Hessian), the
-    Fisher of the means from RGB + depth, no visibility mask; with the corrected sign of grad_eta and the
-    unbiased half-batch estimate of grad_eta^2 (``last_info["half_cosine"]`` reports its noise). The printed
-    Eq. 9 stays the ``activegrasp`` selector until the benchmark rows of both are run (issue 30)."""
+class ActiveGraspEq9Selector(ActiveGraspSelector):
+    """ActiveGrasp as the paper prints Eq. 9 (``GainConfig()``): I(x) = 1/2 sum_j (grad_eta_j^2 + lambda)
+    (1/H_D,j - 1/(H_D,j + H_x,j)) over **every** map parameter, lambda = 1e-4, the squared whole-batch gradient,
+    the Fisher with the visibility mask. On our maps its lambda term (99.8 % opacity logits) decides the ranking
+    and the grasp model has no say (``python -m experiments.gain_terms``). Kept so that finding, and the
+    ``activegrasp`` rows recorded before version 0.2.0 (renamed ``activegrasp-eq9`` in the records), stay
+    reproducible."""
 
-    name = "activegrasp-ref"
+    name = "activegrasp-eq9"
 
     def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
         if config is None:
-            config = ActiveGraspConfig(gain=GainConfig.reference())
+            config = ActiveGraspConfig(gain=GainConfig())
         super().__init__(config, model, **overrides)

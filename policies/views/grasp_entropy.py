@@ -55,20 +55,42 @@ def entropy_gradient_objective(h: torch.Tensor, energy: torch.Tensor, weights: t
     return (w * h).sum() - (w * centred * energy).sum()
 
 
-def half_batch_gradients(h: torch.Tensor, energy: torch.Tensor, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """(g_A, g_B): the gradient estimate of :func:`entropy_gradient_objective` w.r.t. ``inputs`` from each half of
-    the sampled grasps (the first and the second ``G // 2``; an odd last grasp is left out).
+def fold_gradients(h: torch.Tensor, energy: torch.Tensor, inputs: torch.Tensor, folds: int = 2) -> torch.Tensor:
+    """(k, *inputs.shape): the gradient estimate of :func:`entropy_gradient_objective` w.r.t. ``inputs`` from each of
+    ``k = folds`` disjoint, consecutive folds of ``G // k`` sampled grasps (the remainder is left out).
 
-    Each half's estimate uses the unbiased sample covariance, so its mean is grad_eta; the halves are independent
-    draws, so ``g_A * g_B`` is an **unbiased** estimate of grad_eta^2, entry by entry,
-    where the square of the whole batch's estimate is biased upward by its own variance (E[g^2] = grad^2 +
-    Var[g]); with grasp-entropy gradients that variance is most of the square. Their cosine measures the noise.
+    Each fold's estimate uses the unbiased sample covariance, so its mean is grad_eta, and the folds are independent
+    draws: :func:`unbiased_square` turns them into an unbiased estimate of grad_eta^2. The square of the whole
+    batch's estimate is biased upward by its own variance (E[g^2] = grad^2 + Var[g]); with grasp-entropy gradients
+    that variance is most of the square.
     """
-    n = len(h) // 2
+    if not isinstance(folds, int) or folds < 2:
+        raise ValueError(f"folds must be an integer >= 2, got {folds!r}")
+    n = len(h) // folds
     if n < 2:
+        raise ValueError(f"need at least {2 * folds} grasps to split into {folds} folds of 2 or more, got {len(h)}")
+    grads = []
+    for a in range(folds):
+        s = entropy_gradient_objective(h[a * n:(a + 1) * n], energy[a * n:(a + 1) * n], unbiased=True)
+        (g,) = torch.autograd.grad(s, inputs, retain_graph=a < folds - 1)
+        grads.append(g)
+    return torch.stack(grads)
+
+
+def unbiased_square(fold_grads: torch.Tensor) -> torch.Tensor:
+    """The U-statistic sum_{a != b} g_a g_b / (k (k - 1)) over k independent fold estimates g_a (k, ...), entry by
+    entry: an unbiased estimate of grad_eta^2 (for k = 2, the product of the two half-batch gradients). In the
+    noise-dominated regime its variance falls from 4 s^4 (k = 2) towards 2 s^4 (k large), s^2 the per-fold-pair
+    noise scale, i.e. by up to sqrt(2) in standard deviation at the same number of grasps."""
+    k = fold_grads.shape[0]
+    total = fold_grads.sum(0)
+    return (total * total - (fold_grads * fold_grads).sum(0)) / (k * (k - 1))
+
+
+def half_batch_gradients(h: torch.Tensor, energy: torch.Tensor, inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(g_A, g_B): :func:`fold_gradients` with two folds, the first and the second ``G // 2`` grasps (an odd last
+    grasp is left out); ``g_A * g_B`` is an unbiased estimate of grad_eta^2 and their cosine measures the noise."""
+    if len(h) // 2 < 2:
         raise ValueError(f"need at least 4 grasps to split into halves of 2 or more, got {len(h)}")
-    s_a = entropy_gradient_objective(h[:n], energy[:n], unbiased=True)
-    s_b = entropy_gradient_objective(h[n:2 * n], energy[n:2 * n], unbiased=True)
-    (g_a,) = torch.autograd.grad(s_a, inputs, retain_graph=True)
-    (g_b,) = torch.autograd.grad(s_b, inputs)
-    return g_a, g_b
+    g = fold_gradients(h, energy, inputs, 2)
+    return g[0], g[1]

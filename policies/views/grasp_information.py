@@ -33,7 +33,7 @@ from ..perception.gaussian_map.config import FisherConfig, PointsConfig
 from ..perception.gaussian_map.fisher import candidate_fisher, training_precision
 from ..perception.gaussian_map.gaussians import PARAM_NAMES
 from ..perception.gaussian_map.points import grasp_points
-from .grasp_entropy import bernoulli_entropy, entropy_gradient_objective, half_batch_gradients
+from .grasp_entropy import bernoulli_entropy, entropy_gradient_objective, fold_gradients, unbiased_square
 
 
 GRADIENT_SQUARES = ("squared", "split")
@@ -57,6 +57,10 @@ class GainConfig:
     (biased upward by its own variance, the paper's and the reference code's estimate); ``"split"`` multiplies the
     gradients of two independent half batches, entry by entry (unbiased; :func:`.grasp_entropy.half_batch_gradients`),
     and reports their cosine as ``half_cosine``."""
+    gradient_folds: int = 2
+    """With ``"split"``: the number k of disjoint folds the grasps are split into; grad_eta_j^2 is the U-statistic
+    over the folds' gradients (:func:`.grasp_entropy.unbiased_square`; k = 2 is the half-batch product). More folds
+    cost one backward pass each and lower the estimate's variance by up to sqrt(2) in standard deviation."""
     energy_scale: float = 1.0
     """The sampled grasps are taken as drawn from exp(-energy_scale * E_S) in the gradient estimator (E_S = -log of
     the uncalibrated p_S). The Langevin step of :mod:`policies.grasping.ebm.sampler` (drift a^2 grad E_S, noise a)
@@ -84,6 +88,8 @@ class GainConfig:
     def __post_init__(self) -> None:
         if not (isinstance(self.energy_scale, (int, float)) and self.energy_scale > 0):
             raise ValueError(f"energy_scale must be a number > 0, got {self.energy_scale!r}")
+        if not isinstance(self.gradient_folds, int) or isinstance(self.gradient_folds, bool) or self.gradient_folds < 2:
+            raise ValueError(f"gradient_folds must be an integer >= 2, got {self.gradient_folds!r}")
         if self.gradient_square not in GRADIENT_SQUARES:
             raise ValueError(f"gradient_square must be one of {list(GRADIENT_SQUARES)}, got {self.gradient_square!r}"
                              f"{did_you_mean(str(self.gradient_square), GRADIENT_SQUARES)}")
@@ -110,7 +116,8 @@ def model_points(gmap, cfg: PointsConfig, means: torch.Tensor) -> tuple[torch.Te
 def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0) -> tuple[torch.Tensor, dict]:
     """(grad_eta w.r.t. the means (N, 3), info) with info = {eta, mean p_S, timings}; with
     ``cfg.gradient_square == "split"`` also info["g2"], the unbiased half-batch product estimate of grad_eta^2
-    (N, 3), and info["half_cosine"], the cosine between the two half-batch gradients."""
+    (N, 3) (the U-statistic over ``cfg.gradient_folds`` folds), and info["half_cosine"], the cosine between the
+    gradients of the first and the second half of the folds."""
     t0 = time.perf_counter()
     means = gmap.means.detach().to(torch.float32).clone().requires_grad_(True)
     pts, _ = model_points(gmap, cfg.points, means)
@@ -131,10 +138,12 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
     energy = -log_ps[0] if cfg.energy_scale == 1.0 else -cfg.energy_scale * log_ps[0]
     extra: dict = {}
     if cfg.gradient_square == "split":
-        g_a, g_b = half_batch_gradients(h, energy, means)
-        grad = 0.5 * (g_a + g_b)
+        folds = fold_gradients(h, energy, means, cfg.gradient_folds)
+        grad = folds.mean(0)
+        half = cfg.gradient_folds // 2
+        g_a, g_b = folds[:half].mean(0), folds[half:].mean(0)
         cos = torch.nn.functional.cosine_similarity(g_a.reshape(1, -1), g_b.reshape(1, -1))[0]
-        extra = {"g2": (g_a * g_b).detach().to(gmap.dtype), "half_cosine": float(cos)}
+        extra = {"g2": unbiased_square(folds).detach().to(gmap.dtype), "half_cosine": float(cos)}
     else:
         (grad,) = torch.autograd.grad(entropy_gradient_objective(h, energy), means)
     t2 = time.perf_counter()

@@ -8,10 +8,11 @@ name                  class                                               module
 ``random``            :class:`~policies.views.random.RandomViewSelector`  ``policies.views.random``
 ``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
-``activegrasp``       ``ActiveGraspSelector``                             ``policies.views.activegrasp``
-``activegrasp-means`` ``ActiveGraspMeansSelector`` (lambda on the means)  ``policies.views.activegrasp``
-``activegrasp-ref``   ``ActiveGraspReferenceSelector`` (the authors' run   ``policies.views.activegrasp``
-                      form, unbiased grad_eta^2)
+``activegrasp``       ``ActiveGraspSelector`` (the authors' run form,     ``policies.views.activegrasp``
+                      unbiased grad_eta^2)
+``activegrasp-eq9``   ``ActiveGraspEq9Selector`` (the printed Eq. 9)      ``policies.views.activegrasp``
+``activegrasp-means`` ``ActiveGraspMeansSelector`` (Eq. 9, lambda on     ``policies.views.activegrasp``
+                      the means)
 ``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent;
                                                                           ``rl:rl_main``: the shipped one)
 ====================  ==================================================  ==========================================
@@ -46,7 +47,7 @@ SELECTORS: Registry[ViewSelector] = Registry(
         "breyer": Entry("policies.views.breyer:BreyerSelector"),
         "activegrasp": Entry("policies.views.activegrasp:ActiveGraspSelector"),
         "activegrasp-means": Entry("policies.views.activegrasp:ActiveGraspMeansSelector"),
-        "activegrasp-ref": Entry("policies.views.activegrasp:ActiveGraspReferenceSelector"),
+        "activegrasp-eq9": Entry("policies.views.activegrasp:ActiveGraspEq9Selector"),
     })
 """The view selectors by name (:class:`policies.registry.Registry`)."""
 
