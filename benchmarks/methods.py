@@ -13,8 +13,11 @@ alias              meaning
                    budget of 10 on the 2-view protocols)
 =================  =========================================================================================
 
-The paper's methods: ``random+antipodal``, ``random+ebm``, ``random10+ebm``, ``fisherrf+ebm``, ``breyer+ebm``,
-``activegrasp+ebm``, and ``random+ebm-uncalibrated`` for the calibration comparison (:data:`PAPER_METHODS`).
+A method given without a grasp policy (``activegrasp``) uses the benchmark's default grasp policy,
+:data:`DEFAULT_GRASP_POLICY` (``ebm-centred``), and is recorded by its full name (``activegrasp+ebm-centred``).
+
+The paper's methods, with that grasp policy: ``random``, ``random10``, ``fisherrf``, ``breyer``, ``activegrasp``
+and ``activegrasp-eq9`` (the printed Eq. 9) (:data:`PAPER_METHODS`).
 """
 from __future__ import annotations
 
@@ -25,8 +28,10 @@ from activegrasp_env.naming import did_you_mean
 
 SELECTOR_ALIASES: dict[str, tuple[str, int]] = {"random10": ("random", 8)}
 """alias -> (selector name, views added to the protocol's view budget)."""
-PAPER_METHODS = ("random+antipodal", "random+ebm", "random10+ebm", "fisherrf+ebm", "breyer+ebm", "activegrasp+ebm",
-                 "random+ebm-uncalibrated")
+DEFAULT_GRASP_POLICY = "ebm-centred"
+"""The grasp policy of a method given as a selector alone (the calibrated model with centring, docs/ebm.md)."""
+PAPER_METHODS = ("random+ebm-centred", "random10+ebm-centred", "fisherrf+ebm-centred", "breyer+ebm-centred",
+                 "activegrasp+ebm-centred", "activegrasp-eq9+ebm-centred")
 
 
 class MethodError(ValueError):
@@ -72,9 +77,11 @@ def parse_method(spec: str, check_files: bool = True) -> Method:
     from policies.grasping.registry import GraspPolicyNotFoundError, check_grasp_policy_name
     from policies.views.registry import SelectorNotFoundError, selector_class
 
-    if not isinstance(spec, str) or spec.count("+") != 1:
-        raise MethodError(f"a method is '<view selector>+<grasp policy>' (exactly one '+'), got {spec!r}; "
-                          f"e.g. {list(PAPER_METHODS)}")
+    if not isinstance(spec, str) or spec.count("+") > 1 or not spec.strip():
+        raise MethodError(f"a method is '<view selector>+<grasp policy>' (at most one '+'; without one the grasp "
+                          f"policy is {DEFAULT_GRASP_POLICY!r}), got {spec!r}; e.g. {list(PAPER_METHODS)}")
+    if "+" not in spec:
+        spec = f"{spec.strip()}+{DEFAULT_GRASP_POLICY}"
     sel, grasp = (part.strip() for part in spec.split("+"))
     if not sel or not grasp:
         raise MethodError(f"method {spec!r}: both the view selector and the grasp policy must be given")
@@ -101,7 +108,7 @@ def parse_method(spec: str, check_files: bool = True) -> Method:
             raise MethodError(f"method {spec!r}: {e}") from None
         except FileNotFoundError as e:
             raise FileNotFoundError(f"method {spec!r}: {e}") from None
-    return Method(name=spec.strip(), selector=sel, grasp=grasp, extra_views=extra)
+    return Method(name=f"{spec.split('+')[0].strip()}+{grasp}", selector=sel, grasp=grasp, extra_views=extra)
 
 
 def parse_methods(specs: list[str], check_files: bool = True) -> list[Method]:

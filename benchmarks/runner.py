@@ -300,7 +300,8 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--protocol", required=True, help="a shipped protocol (quick, paper100, paper400) or a .toml path")
     ap.add_argument("--methods", nargs="+", required=True,
-                    help="selector+grasp, e.g. random+antipodal fisherrf+ebm random10+ebm my_pkg.mod:Sel+ebm")
+                    help="selector+grasp, e.g. random+antipodal fisherrf+ebm random10+ebm my_pkg.mod:Sel+ebm; a selector "
+                         "alone (activegrasp) takes the default grasp policy, ebm-centred")
     ap.add_argument("--out", default="results", help="results folder (default: results/)")
     ap.add_argument("--workers", type=_count(0, "--workers"), default=None,
                     help="worker processes (default 1; 0: in this process) or Ray actors (default: the cluster's CPUs)")

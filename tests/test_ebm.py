@@ -11,7 +11,7 @@ from policies.grasping.ebm.checkpoint import load_checkpoint, save_checkpoint
 from policies.grasping.ebm.losses import binned_ap, dsm_loss, exact_ap, perturb, sigma_of
 from policies.grasping.ebm.model import GraspEnergyModel, twist_gradient
 from policies.grasping.ebm.network import NetworkConfig
-from policies.grasping.ebm.sampler import SamplerConfig, langevin
+from policies.grasping.ebm.sampler import SamplerConfig, initial_grasps, langevin
 
 D = torch.float64
 SMALL_NET = NetworkConfig(channels=8, knn=8, hidden=32, noise_features=8)
@@ -404,3 +404,20 @@ def test_energy_eval_speed_times_a_small_network_and_rejects_bad_sizes():
     assert 0 < time_evaluation(8, 16, threads=1, repeats=1, grasps=8) < 30
     with pytest.raises(SystemExit, match="expected CHANNELS/HIDDEN"):
         main(["--sizes", "32x128"])
+
+
+def test_antithetic_pairs_start_together_and_take_opposite_noise():
+    """``SamplerConfig(antithetic=True)`` (a variance reduction tried for ActiveGrasp): grasps 2i and 2i + 1 start
+    from one pose and get opposite Langevin noise; the default draws every grasp independently."""
+    from policies.grasping.ebm.sampler import _noise
+
+    pts = torch.rand(1, 50, 4)
+    pts[..., 3] = 1.0
+    T = initial_grasps(pts, 8, SamplerConfig(antithetic=True), torch.Generator().manual_seed(0))
+    assert torch.equal(T[0, 0::2], T[0, 1::2]) and not torch.equal(T[0, 0], T[0, 2])
+    eps = _noise((1, 8, 6), torch.Generator().manual_seed(1), torch.float64, True)
+    assert torch.equal(eps[0, 0::2], -eps[0, 1::2])
+    plain = initial_grasps(pts, 8, SamplerConfig(), torch.Generator().manual_seed(0))
+    assert not torch.equal(plain[0, 0], plain[0, 1])
+    with pytest.raises(ValueError, match="even number of grasps, got 7"):
+        initial_grasps(pts, 7, SamplerConfig(antithetic=True))

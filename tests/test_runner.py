@@ -183,11 +183,16 @@ def test_method_names():
     assert parse_method("fisherrf+antipodal").selector == "fisherrf"
     user = parse_method(f"{__name__}:FlakySelector+{__name__}:ConstantGraspPolicy")
     assert user.selector.endswith(":FlakySelector") and user.extra_views == 0
+    default = parse_method("activegrasp", check_files=False)  # no grasp policy: the benchmark's default
+    assert (default.name, default.grasp) == ("activegrasp+ebm-centred", "ebm-centred")
+    assert parse_methods(["random10 + ebm-centred"], check_files=False)[0].name == "random10+ebm-centred"
+    with pytest.raises(MethodError, match="given more than once"):
+        parse_methods(["random", "random+ebm-centred"], check_files=False)
 
 
 @pytest.mark.parametrize("spec, match", [
-    ("random", r"exactly one '\+'"),
-    ("random+antipodal+ebm", r"exactly one '\+'"),
+    ("", r"at most one '\+'"),
+    ("random+antipodal+ebm", r"at most one '\+'; without one the grasp policy is 'ebm-centred'"),
     ("+antipodal", r"both the view selector and the grasp policy"),
     ("randm+antipodal", r"unknown view selector 'randm' \(did you mean 'random'"),
     ("fisher+ebm", r"unknown view selector 'fisher' \(did you mean 'fisherrf'"),

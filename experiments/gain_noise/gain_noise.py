@@ -6,8 +6,9 @@ batches, the half-batch cosine, and how often the best view survives a fresh bat
 The decisions are those of ``experiments.gain_terms``: ``ActiveGrasp-YCB-v0`` seeds 0..episodes-1, two decisions
 each (the second after taking the view the first batch chose). At each decision and for each grasp count, two
 batches (seeds s and s + 1) score every available candidate with ``GainConfig.reference(num_grasps=...)``;
-a line per (decision, grasp count, folds) records both best views, the cosine of each batch's half gradients and the
-times. Resumable: decisions already in the file are skipped.
+a line per (decision, grasp count, folds) records both best views, the cosine of each batch's half gradients, the
+times, and ``fresh_share``: for each batch's best view, the share of candidates the *other* batch scores higher
+(an unbiased judge of the choice by the grasp term; a random pick scores 0.5 on average). Resumable: decisions already in the file are skipped.
 """
 from __future__ import annotations
 
@@ -35,13 +36,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--episodes", type=int, default=4)
     ap.add_argument("--grasps", type=int, nargs="+", default=[512, 1024, 2048])
     ap.add_argument("--folds", type=int, default=2, help="GainConfig.gradient_folds (2: the half-batch product)")
+    ap.add_argument("--antithetic", action="store_true", help="SamplerConfig.antithetic: pairs with opposite noise")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default="experiments/gain_noise/results/noise.jsonl")
     a = ap.parse_args(argv)
     out = Path(a.out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    done = ({(r["episode"], r["decision"], r["grasps"]) for r in read_jsonl(out) if r.get("folds", 2) == a.folds}
-            if out.exists() else set())
+    done = ({(r["episode"], r["decision"], r["grasps"]) for r in read_jsonl(out)
+             if r.get("folds", 2) == a.folds and r.get("antithetic", False) == a.antithetic} if out.exists() else set())
     torch.set_num_threads(a.threads)
     env = gym.make("ActiveGrasp-YCB-v0")
     sel = make_selector("activegrasp", threads=a.threads)
@@ -57,7 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                 chosen = None
                 for n in a.grasps:
                     cfg = GainConfig.reference(gradient_folds=a.folds)
-                    cfg = dataclasses.replace(cfg, sampler=dataclasses.replace(cfg.sampler, num_grasps=n))
+                    cfg = dataclasses.replace(cfg, sampler=dataclasses.replace(cfg.sampler, num_grasps=n, antithetic=a.antithetic))
                     runs = []
                     for b in range(2):
                         t = time.perf_counter()
@@ -70,9 +72,11 @@ def main(argv: list[str] | None = None) -> int:
                         chosen = best[0]
                     if (ep, decision, n) in done:
                         continue
+                    # the other batch's judgement of each batch's best view: the share of candidates it scores higher
+                    fresh_share = [float(np.mean(runs[1 - b][0] > runs[1 - b][0][int(np.argmax(runs[b][0]))])) for b in range(2)]
                     rank_corr = float(np.corrcoef(np.argsort(np.argsort(runs[0][0])), np.argsort(np.argsort(runs[1][0])))[0, 1])
-                    rec = {"episode": ep, "decision": decision, "grasps": n, "folds": a.folds, "best": best, "same_best": best[0] == best[1],
-                           "spearman": rank_corr, "half_cosine": [r[1]["half_cosine"] for r in runs],
+                    rec = {"episode": ep, "decision": decision, "grasps": n, "folds": a.folds, "antithetic": a.antithetic, "best": best, "same_best": best[0] == best[1],
+                           "spearman": rank_corr, "fresh_share": fresh_share, "half_cosine": [r[1]["half_cosine"] for r in runs],
                            "seconds": [round(r[2], 2) for r in runs], "candidates": int(mask.sum())}
                     with open(out, "a") as f:
                         f.write(json.dumps(rec) + "\n")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the repository (this file is experiments/view_scores_figure/...)
 
 
 def scene_scores(selector_name: str, env_id: str, seed: int) -> dict:

@@ -39,11 +39,19 @@ class SamplerConfig:
     """Initial grasp centres: a target point plus a N(0, init_radius / 2) offset per axis."""
     width: float = 0.08
     """Opening of sampled grasps, metres (the hand opens fully before closing)."""
+    antithetic: bool = False
+    """Antithetic pairs: grasps 2i and 2i + 1 start from the same pose and take opposite Langevin noise (a variance
+    reduction tried for ActiveGrasp's gradient, ``experiments/gain_noise``; off for the grasp policies)."""
 
 
 def initial_grasps(points: torch.Tensor, n: int, cfg: SamplerConfig, generator: torch.Generator | None = None) -> torch.Tensor:
     """(B, n, 4, 4) random poses centred near random target points of ``points`` (B, N, 4)."""
     B = points.shape[0]
+    if cfg.antithetic:
+        if n % 2:
+            raise ValueError(f"antithetic sampling needs an even number of grasps, got {n}")
+        half = initial_grasps(points, n // 2, _plain(cfg), generator)
+        return half.repeat_interleave(2, dim=1)
     out = []
     for b in range(B):
         tgt = points[b, points[b, :, 3] > 0.5, :3]
@@ -72,7 +80,7 @@ def langevin(model, scene: dict, T: torch.Tensor, cfg: SamplerConfig = SamplerCo
         a = cfg.step_scale * sigma
         for _ in range(cfg.steps_per_level):
             _, g = model.energy_and_grad(scene, T, width, sigma, which, cfg.translation_scale)
-            eps = torch.randn(g.shape, generator=generator, dtype=T.dtype)
+            eps = _noise(g.shape, generator, T.dtype, cfg.antithetic)
             T = (T @ se3.exp((-(a ** 2) * g + a * eps) * scale)).detach()
     sigma = float(sigma_of(cfg.k_min))
     a = cfg.step_scale * sigma
@@ -80,3 +88,17 @@ def langevin(model, scene: dict, T: torch.Tensor, cfg: SamplerConfig = SamplerCo
         _, g = model.energy_and_grad(scene, T, width, sigma, which, cfg.translation_scale)
         T = (T @ se3.exp(-(a ** 2) * g * scale)).detach()
     return T
+
+
+def _plain(cfg: SamplerConfig) -> SamplerConfig:
+    import dataclasses
+
+    return dataclasses.replace(cfg, antithetic=False)
+
+
+def _noise(shape, generator, dtype, antithetic: bool) -> torch.Tensor:
+    """Standard normal Langevin noise (B, G, 6); antithetic: pairs (2i, 2i + 1) get eps and -eps."""
+    if not antithetic:
+        return torch.randn(shape, generator=generator, dtype=dtype)
+    half = torch.randn((shape[0], shape[1] // 2, *shape[2:]), generator=generator, dtype=dtype)
+    return torch.stack([half, -half], dim=2).reshape(shape)
