@@ -2,7 +2,7 @@
 
     activegrasp bench run --protocol quick --methods random+antipodal --out results/
     activegrasp bench run --protocol paper400 --methods random+ebm fisherrf+ebm --out results/ --workers 2
-    activegrasp bench run --protocol paper400 --methods activegrasp+ebm --out results/ --backend ray --address auto
+    activegrasp bench run --protocol paper400 --methods activegrasp --out results/ --backend ray --address auto
 
 Each finished trial is one JSON line appended to ``<out>/<protocol>.jsonl`` and flushed (and fsynced): a
 killed run, started again with the same arguments, reads the (method, trial) keys already there back, drops

@@ -126,9 +126,8 @@ def goals(records: dict[str, list[dict]]) -> list[str]:
         out.append(f"breyer <= 1 s: {med['breyer']:.3f} s -> {'met' if med['breyer'] <= 1.0 else 'NOT met'}")
     if "activegrasp" in med:
         out.append(f"activegrasp <= 5 s: {med['activegrasp']:.3f} s -> {'met' if med['activegrasp'] <= 5.0 else 'NOT met'}")
-        if "fisherrf" in med:
-            r = med["activegrasp"] / med["fisherrf"]
-            out.append(f"activegrasp within 1.5x of fisherrf: {r:.2f}x -> {'met' if r <= 1.5 else 'NOT met'}")
+        if "fisherrf" in med:  # a ratio, not a goal (the 1.5x goal was withdrawn in issue 30)
+            out.append(f"activegrasp / fisherrf: {med['activegrasp'] / med['fisherrf']:.2f}x")
     return out
 
 
