@@ -9,6 +9,7 @@ Policies (``policies/``) see observations only: of this package they import just
 =================  ==================================================================================
 ``types``          RGBDView, CameraIntrinsics, Grasp, GraspResult, Outcome, the grasp row's columns
 ``observation``    the observation space and ``views_from_observation``
+``actions``        the action space and its grasp-row bounds (``GRASP_LOW``, ``GRASP_HIGH``)
 ``geometry``       poses and quaternions
 ``point_sets``     farthest-point sampling and the grasp model's input points
 ``threads``        torch / BLAS thread settings
@@ -21,7 +22,7 @@ from .types import CameraIntrinsics, Grasp, GraspResult, Outcome, RGBDView
 
 __version__ = "0.1.0"
 __all__ = ["CameraIntrinsics", "Grasp", "GraspResult", "Outcome", "RGBDView", "SIMULATOR_FREE_MODULES", "__version__"]
-SIMULATOR_FREE_MODULES = ("types", "observation", "geometry", "point_sets", "threads", "ids", "naming", "files")
+SIMULATOR_FREE_MODULES = ("types", "observation", "actions", "geometry", "point_sets", "threads", "ids", "naming", "files")
 """The modules of this package that load no simulator: the API policies may import (see the table above)."""
 
 from gymnasium.envs.registration import register as _register

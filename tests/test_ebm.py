@@ -421,3 +421,24 @@ def test_antithetic_pairs_start_together_and_take_opposite_noise():
     assert not torch.equal(plain[0, 0], plain[0, 1])
     with pytest.raises(ValueError, match="even number of grasps, got 7"):
         initial_grasps(pts, 7, SamplerConfig(antithetic=True))
+
+
+def test_the_ebm_policy_leaves_out_grasps_outside_the_action_bounds():
+    """A sampled grasp below the table (z < -0.1 m, the action space's bound) would make the env reject the whole
+    grasp list (one paper100 trial crashed so); the policy ranks only the rows within the bounds."""
+    from activegrasp_env.actions import GRASP_HIGH, GRASP_LOW
+    from activegrasp_env.point_sets import model_input_points
+    from policies.grasping.ebm.policy import EBMGraspPolicy, inside_action_bounds
+
+    rows = torch.tensor([[0.5, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0, 0.08], [0.5, 0.0, -0.12, 1.0, 0.0, 0.0, 0.0, 0.08],
+                         [1.6, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0, 0.08]])
+    assert inside_action_bounds(rows).tolist() == [True, False, False]
+    torch.manual_seed(0)
+    rng = np.random.default_rng(0)
+    tgt = rng.normal(size=(300, 3)) * 0.02 + [0.5, 0.0, -0.095]  # the target at the bound: about half the samples fall out
+    bg = np.c_[rng.uniform(0.35, 0.65, size=(600, 2)), np.full(600, -0.1)]
+    policy = EBMGraspPolicy(GraspEnergyModel(SMALL_NET).eval(), SamplerConfig(num_grasps=64, levels=3, steps_per_level=1, refine_steps=1))
+    out, p = policy.from_points(model_input_points(tgt, bg), 64, seed=0)
+    kept = ~np.isnan(out[:, 0])
+    assert 0 < kept.sum() < 64, kept.sum()  # some were left out, the rest are ranked
+    assert np.all((out[kept] >= GRASP_LOW) & (out[kept] <= GRASP_HIGH)) and np.isnan(p[~kept]).all()

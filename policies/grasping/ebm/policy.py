@@ -169,6 +169,7 @@ class EBMGraspPolicy(GraspPolicy):
                 p = self.model.calibrated_log_probs(scene, T, w, float(sigma_of(self.sampler.k_min)))[0][0].exp()
                 rows = se3.poses_to_rows(T[0], w[0])
                 order = torch.argsort(p, descending=True, stable=True)
+                order = order[inside_action_bounds(rows)[order]]  # the env rejects an action with a row outside them
                 if self.centring is not None and self.centring.demote_collisions:
                     obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
                     order = self._demote(order, sampled[0], T[0], w[0], obst, max_grasps)
@@ -180,3 +181,14 @@ class EBMGraspPolicy(GraspPolicy):
             return out, prob
         finally:
             torch.set_num_threads(old)
+
+
+def inside_action_bounds(rows: torch.Tensor) -> torch.Tensor:
+    """(G,) bool: grasp rows (G, 8) within the env's action-space bounds (``activegrasp_env.actions.GRASP_LOW`` /
+    ``GRASP_HIGH``). A sampled grasp can drift below the table (z < -0.1 m) or, after centring, out of reach; such
+    a row would make the whole grasp list an invalid action, so it is left out of the ranking."""
+    from activegrasp_env.actions import GRASP_HIGH, GRASP_LOW
+
+    low = torch.as_tensor(GRASP_LOW, dtype=rows.dtype)
+    high = torch.as_tensor(GRASP_HIGH, dtype=rows.dtype)
+    return ((rows >= low) & (rows <= high)).all(dim=1)
