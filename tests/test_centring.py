@@ -90,12 +90,13 @@ def test_ebm_policy_option_moves_grasps_and_scores_the_moved_ones():
     torch.manual_seed(0)
     model = GraspEnergyModel(NetworkConfig(channels=8, hidden=32)).eval()
     rng = np.random.default_rng(0)
-    tgt = _cylinder().numpy() + [0.5, 0.0, 0.0]
-    pts = model_input_points(tgt, rng.normal(size=(300, 3)) * 0.1 + [0.5, 0, 0])
+    tgt = _cylinder().numpy() + [0.5, 0.0, 0.3]  # well above the action space's lowest z (-0.1 m): every grasp is kept
+    pts = model_input_points(tgt, rng.normal(size=(300, 3)) * 0.1 + [0.5, 0, 0.3])
     sampler = SamplerConfig(num_grasps=32, levels=3, steps_per_level=1, refine_steps=1)
     plain, centred = EBMGraspPolicy(model, sampler), EBMGraspPolicy(model, sampler, centring=True)
     r0, p0 = plain.from_points(pts, 32, seed=0)
     r1, p1 = centred.from_points(pts, 32, seed=0)
+    assert np.isfinite(r0).all() and np.isfinite(r1).all()
     assert not np.allclose(r0[:, :3], r1[:, :3])  # moved...
     key = lambda r: np.round(r[:, 3:], 6).tolist()  # ...but the same set of orientations (ranked anew)
     assert sorted(key(r0)) == sorted(key(r1))
