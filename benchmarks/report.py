@@ -31,7 +31,7 @@ import numpy as np
 
 from . import records as records_io
 from .host import describe, record_bits_key
-from .stats import ECE_BINS, expected_calibration_error, mcnemar_exact, wilson  # noqa: F401  (public here too)
+from .stats import ALPHA, POWER, ECE_BINS, detectable_difference, expected_calibration_error, mcnemar_exact, wilson  # noqa: F401
 
 OUTCOMES = ("success", "drop", "fail", "invalid")
 RELIABILITY_COLUMNS = 4
@@ -154,6 +154,31 @@ class PairComparison:
     both: int
     p_value: float
 
+    @property
+    def discordance(self) -> float:
+        """The share of paired trials where exactly one method succeeds."""
+        return (self.only_a + self.only_b) / self.paired if self.paired else float("nan")
+
+    @property
+    def difference(self) -> float:
+        """SR(a) - SR(b) on the paired trials."""
+        return (self.only_a - self.only_b) / self.paired if self.paired else float("nan")
+
+    @property
+    def detectable(self) -> float:
+        """The smallest SR difference these trials detect (exact McNemar, alpha = ``stats.ALPHA``, power
+        ``stats.POWER``) at the observed discordance rate; ``nan`` when none can be."""
+        if not self.paired or not (self.only_a + self.only_b):
+            return float("nan")
+        return detectable_difference(self.paired, self.discordance)
+
+    @property
+    def underpowered(self) -> bool:
+        """Not significant at ``stats.ALPHA`` and the observed difference is below what the trials can detect
+        (or none can be detected): a tie that is no evidence of equality."""
+        mdd = self.detectable
+        return self.p_value >= ALPHA and (not math.isfinite(mdd) or abs(self.difference) < mdd)
+
 
 def paired_comparisons(records: Sequence[dict], methods: Sequence[str] | None = None) -> list[PairComparison]:
     """Exact McNemar between every pair of methods, on the trials both ran."""
@@ -174,6 +199,11 @@ def paired_comparisons(records: Sequence[dict], methods: Sequence[str] | None = 
 # ------------------------------------------------------------------------------------------------------ Markdown
 def _pct(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{100 * x:.1f} %"
+
+
+def _points(x: float, sign: bool = True) -> str:
+    """A difference of rates in percentage points ("+4.0 pts")."""
+    return "-" if not math.isfinite(x) else f"{100 * x:{'+' if sign else ''}.1f} pts"
 
 
 def _num(x: float, fmt: str = ".3f") -> str:
@@ -211,10 +241,19 @@ def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = Non
                       "the records; `activegrasp bench run ... --retry-errors` runs them again)."]
     pairs = paired_comparisons(records, methods)
     if pairs:
-        lines += ["", "Paired comparison on the trials both methods ran (exact McNemar test on the discordant trials):",
-                  "", "| A | B | paired trials | only A succeeds | only B succeeds | both succeed | p |",
-                  "|---|---|---|---|---|---|---|"]
-        lines += [f"| {p.a} | {p.b} | {p.paired} | {p.only_a} | {p.only_b} | {p.both} | {p.p_value:.3g} |" for p in pairs]
+        lines += ["", "Paired comparison on the trials both methods ran (exact McNemar test on the discordant trials). "
+                      f"*Detectable* is the smallest SR difference those trials detect with power {POWER:g} at "
+                      f"alpha {ALPHA:g}, at the pair's observed discordance rate. A pair that is not significant and differs by less than "
+                      "that is marked *underpowered*: the trials would often miss a true difference of that size, so "
+                      "its tie is no evidence that the methods are equal:",
+                  "", "| A | B | paired trials | only A succeeds | only B succeeds | both succeed | SR A - B | p "
+                      "| detectable | |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {p.a} | {p.b} | {p.paired} | {p.only_a} | {p.only_b} | {p.both} | {_points(p.difference)} | "
+                  f"{p.p_value:.3g} | {_points(p.detectable, sign=False)} | {'underpowered' if p.underpowered else ''} |"
+                  for p in pairs]
+        n_under = sum(p.underpowered for p in pairs)
+        lines += ["", f"{n_under} of {len(pairs)} pair(s) are underpowered."]
     lines += ["", "Mean seconds per trial, by stage (wall clock):", "",
               "| Method | " + " | ".join(label for _, label in STAGES) + " | total |",
               "|---|" + "---|" * (len(STAGES) + 1)]
@@ -237,9 +276,11 @@ def write_csv(records: Sequence[dict], path: Path, pairs_path: Path, methods: Se
                         *[_csv(s.times[k]) for k, _ in STAGES], _csv(s.times["total"])])
     with open(pairs_path, "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["a", "b", "paired", "only_a", "only_b", "both", "p_value"])
+        w.writerow(["a", "b", "paired", "only_a", "only_b", "both", "p_value", "sr_difference", "discordance",
+                    "detectable_difference", "underpowered"])
         for p in paired_comparisons(records, methods):
-            w.writerow([p.a, p.b, p.paired, p.only_a, p.only_b, p.both, _csv(p.p_value)])
+            w.writerow([p.a, p.b, p.paired, p.only_a, p.only_b, p.both, _csv(p.p_value), _csv(p.difference),
+                        _csv(p.discordance), _csv(p.detectable), int(p.underpowered)])
 
 
 def _csv(x: float) -> str:

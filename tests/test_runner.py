@@ -528,6 +528,10 @@ def test_report_numbers_by_hand(tmp_path):
     (pair,) = rp.paired_comparisons(records)
     assert (pair.a, pair.b, pair.paired, pair.only_a, pair.only_b, pair.both) == ("A", "B", 5, 2, 0, 1)
     assert pair.p_value == pytest.approx(0.5)  # 2 * P(X <= 0), X ~ Bin(2, 1/2) = 2 * 1/4
+    # +40 points on 5 trials, 2 discordant: no split of <= 5 discordant pairs reaches p <= 0.05, so nothing is
+    # detectable and the tie-or-not is underpowered
+    assert (pair.difference, pair.discordance) == (pytest.approx(0.4), pytest.approx(0.4))
+    assert math.isnan(pair.detectable) and pair.underpowered
     assert rp.mcnemar_exact(0, 6) == pytest.approx(2 / 64) and rp.mcnemar_exact(3, 3) == 1.0
     assert rp.mcnemar_exact(1, 9) == pytest.approx(2 * 11 / 1024)
     assert all(math.isnan(x) for x in rp.wilson(0, 0))
@@ -538,7 +542,7 @@ def test_report_numbers_by_hand(tmp_path):
     md = (out / "hand.md").read_text()
     assert "| A | 6 | 3 | 0 | 1 | 1 | 1 | 60.0 % | 23.1 % - 88.2 % | 0.600 | 4 |" in md
     assert "| B | 5/6 | 1 | 1 | 3 | 0 | 0 | 20.0 % | 3.6 % - 62.4 % | - | 0 |" in md  # 5 of the 6 trials run
-    assert "| A | B | 5 | 2 | 0 | 1 | 0.5 |" in md
+    assert "| A | B | 5 | 2 | 0 | 1 | +40.0 pts | 0.5 | - | underpowered |" in md
     import csv
 
     rows = list(csv.DictReader((out / "hand.csv").read_text().splitlines()))
