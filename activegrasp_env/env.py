@@ -9,6 +9,7 @@ See docs/env.md (and :mod:`activegrasp_env.observation`) for the observation and
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,21 @@ OUTCOME_DEFINITIONS = {
     Outcome.INVALID: "no grasp was executed",
 }
 """``outcome_reason`` when the grasp executor gives no reason of its own: the outcome's definition."""
+
+
+@dataclass(frozen=True)
+class EnvSnapshot:
+    """An episode's state between two steps (:meth:`ActiveGraspEnv.snapshot`): the simulation, the observation,
+    the views and the episode's bookkeeping. Valid until the env's next reset; held in memory only."""
+
+    world: Any
+    """The world's :class:`~activegrasp_env.snapshots.WorldState`."""
+    observation: dict
+    views: tuple
+    path_length: float
+    sim_start: float
+    unreachable_reasons: tuple
+    done: bool
 
 
 class ActiveGraspEnv(gym.Env, EzPickle):
@@ -260,6 +276,40 @@ class ActiveGraspEnv(gym.Env, EzPickle):
             self._world.close()
             self._world = None
         self._needs_reset = True
+
+    # -- snapshots ----------------------------------------------------------------------------------------------
+    def snapshot(self) -> EnvSnapshot:
+        """The episode's state now, to come back to with :meth:`restore` (e.g. every candidate view from the
+        state after the initial views, without a new reset).
+
+        On one host, every continuation from a restore of one snapshot is bitwise the same as every other. The
+        continuation that did not go through a restore is not: PyBullet warm-starts its contact solver from the
+        contacts of the last steps, which a restore clears, and the ~1e-6 m that makes can change a grasp's
+        outcome. To have the first continuation match the later ones, restore right after taking the snapshot.
+        Call these on ``env.unwrapped``: wrappers such as ``TimeLimit`` keep step counts a restore does not
+        rewind."""
+        if self._needs_reset:
+            raise RuntimeError("no episode to snapshot (not reset yet, closed, or the last reset failed): call reset() first")
+        return EnvSnapshot(self.world.save_state(), self._observation(), tuple(self._views), self._path_length,
+                           self._sim_start, tuple(self._unreachable_reasons), self._done)
+
+    def restore(self, snap: EnvSnapshot) -> dict:
+        """Return the episode to a :meth:`snapshot` taken since the last reset; returns its observation."""
+        if not isinstance(snap, EnvSnapshot):
+            raise TypeError(f"restore() takes an EnvSnapshot from env.snapshot(), got {type(snap).__name__}")
+        if self._needs_reset:
+            raise RuntimeError("no episode to restore into (not reset yet, closed, or the last reset failed)")
+        try:
+            self.world.restore_state(snap.world)
+        except ValueError as e:
+            raise ValueError(f"this snapshot belongs to an earlier episode: {e}") from None
+        self._obs = {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in snap.observation.items()}
+        self._views = list(snap.views)
+        self._path_length = snap.path_length
+        self._sim_start = snap.sim_start
+        self._unreachable_reasons = list(snap.unreachable_reasons)
+        self._done = snap.done
+        return self._observation()
 
     # -- steps --------------------------------------------------------------------------------------------------
     def _view_step(self, index: int):

@@ -413,3 +413,28 @@ def test_async_vector_env_runs_an_episode():
         assert list(infos["outcome"]) == ["invalid", "invalid"]
     finally:
         envs.close()
+
+
+def test_snapshot_restore_continues_bitwise(penv):
+    """Every continuation from a restored snapshot is the same, view bits and outcome; a snapshot dies with its
+    episode. (The env's docs say why the first continuation must restore too.)"""
+    env = penv.unwrapped
+    obs, _ = env.reset(seed=1)
+    rows = _grasp_rows(penv)
+    snap = env.snapshot()
+    assert _equal(env.restore(snap), obs)
+    idx = int(np.flatnonzero(obs["candidate_mask"])[0])
+    runs = []
+    for _ in range(2):
+        back = env.restore(snap)
+        assert _equal(back, obs)
+        after_view, _, _, _, view_info = env.step((0, idx))
+        _, reward, term, _, end = env.step((1, rows))
+        runs.append((after_view, view_info, reward, end))
+    assert term and _equal(runs[0], runs[1])
+    assert runs[0][0]["views_taken"] == obs["views_taken"] + 1
+    with pytest.raises(TypeError, match="EnvSnapshot"):
+        env.restore({"rgb": obs["rgb"]})
+    env.reset(seed=3)
+    with pytest.raises(ValueError, match="earlier episode"):
+        env.restore(snap)
