@@ -15,9 +15,10 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``backends``              where trials run: this process, spawned processes, Ray actors
 ``records``               the results format: the record schema, reading (one rule for a torn line), appending
 ``host``                  the host facts a record carries and the key that says which hosts agree bit for bit
-``stats``                 Wilson intervals, the exact McNemar test, ECE
+``stats``                 Wilson intervals, the exact McNemar test and its power, ECE
 ``report``                tables, plots and the leaderboard of results; ``bench report``
 ``view_stats``            which views each method chose, from the records
+``view_table_stats``      a view-outcome table's ceiling, floor, headroom and offline selector scores
 ``make_scenes``           regenerate the fixed benchmark scene files and scene pools
 ``demo``                  ``make demo``: a few episodes and the view sheet
 ``view_sheet``            contact sheets of RGB-D views (the demo's picture)

@@ -1,0 +1,67 @@
+"""The view-outcome table's statistics (benchmarks.view_table_stats) on synthetic tables whose truth is known."""
+import numpy as np
+import pytest
+
+from benchmarks import view_table_stats as vt
+
+
+def _draw(p, seeds, rng):
+    return (rng.random((len(p), seeds)) < np.asarray(p)[:, None]).astype(float)
+
+
+def test_crossfit_ceiling_is_unbiased_and_the_naive_max_is_not():
+    rng = np.random.default_rng(0)
+    # every candidate p = 0.5: any choice scores 0.5, so the honest ceiling is 0.5; the naive max is far above
+    draws = [_draw([0.5] * 8, 6, rng) for _ in range(4000)]
+    cross = np.mean([vt.crossfit_best(y) for y in draws])
+    naive = np.mean([vt.naive_best(y) for y in draws])
+    assert cross == pytest.approx(0.5, abs=0.012)  # 4000 tables: standard error ~0.005
+    assert naive > 0.7
+    # unequal candidates: the target is the true p of the candidate a 3-seed choice picks, computed apart
+    p = np.array([0.9, 0.7, 0.6, 0.3, 0.2, 0.1])
+    target = []
+    for _ in range(4000):
+        m = _draw(p, 3, rng).mean(axis=1)
+        target.append(p[m == m.max()].mean())
+    est = np.mean([vt.crossfit_best(_draw(p, 6, rng)) for _ in range(4000)])
+    assert est == pytest.approx(np.mean(target), abs=0.015)
+    assert est <= p.max() + 0.01  # conservative: never above the true best
+    assert np.mean([vt.naive_best(_draw(p, 6, rng)) for _ in range(2000)]) > p.max() + 0.02
+
+
+def test_floor_spread_and_summary():
+    rng = np.random.default_rng(1)
+    p = np.array([0.8, 0.5, 0.2, 0.5])
+    ys = [_draw(p, 8, rng) for _ in range(3000)]
+    assert np.mean([vt.between_candidate_variance(y) for y in ys]) == pytest.approx(p.var(ddof=1), abs=0.004)
+    assert np.mean([vt.seed_variance(y) for y in ys]) == pytest.approx((p * (1 - p)).mean(), abs=0.004)
+    tables = {t: ys[t] for t in range(200)}
+    no_view = {t: (rng.random(8) < 0.3).astype(float) for t in range(200)}
+    s = vt.summarize(tables, no_view)
+    assert s.trials == 200 and s.no_view_sr == pytest.approx(0.3, abs=0.04)
+    assert s.random_view_sr == pytest.approx(p.mean(), abs=0.02)
+    assert s.floor_sr < s.random_view_sr < s.ceiling_sr < s.naive_ceiling_sr
+    assert s.headroom == pytest.approx(s.ceiling_sr - s.no_view_sr)
+
+
+def test_offline_score_of_a_fixed_candidate_equals_its_table_entries():
+    rng = np.random.default_rng(2)
+    candidates = {t: sorted(rng.choice(128, 5, replace=False).tolist()) for t in range(10)}
+    tables = {t: _draw(rng.random(5), 4, rng) for t in range(10)}
+    for k in range(5):
+        score = vt.offline_score(tables, candidates, {t: candidates[t][k] for t in range(10)})
+        assert score.per_trial == {t: pytest.approx(tables[t][k].mean()) for t in range(10)}
+        assert score.sr == pytest.approx(np.mean([tables[t][k].mean() for t in range(10)]))
+        assert score.regret == pytest.approx(score.ceiling_sr - score.sr)
+    with pytest.raises(ValueError, match="not one of the table's candidates"):
+        vt.offline_score(tables, candidates, {0: 999})
+    with pytest.raises(ValueError, match="not in the table"):
+        vt.offline_score(tables, candidates, {77: candidates[0][0]})
+
+
+@pytest.mark.parametrize("bad, match", [
+    (np.ones(4), "candidates, seeds"), (np.full((2, 4), 0.5), "1 \\(success\\) or 0"), (np.ones((3, 1)), "at least 2"),
+])
+def test_bad_tables(bad, match):
+    with pytest.raises(ValueError, match=match):
+        vt.crossfit_best(bad)
