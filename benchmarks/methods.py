@@ -13,6 +13,9 @@ alias              meaning
                    budget of 10 on the 2-view protocols)
 =================  =========================================================================================
 
+``table:KxR`` in the selector's place is not a selector: it makes the runner build the view-outcome table
+(:mod:`benchmarks.view_table`, ``activegrasp bench table``), K candidates and R grasp seeds per trial.
+
 A method given without a grasp policy (``activegrasp``) uses the benchmark's default grasp policy,
 :data:`DEFAULT_GRASP_POLICY` (``ebm-centred``), and is recorded by its full name (``activegrasp+ebm-centred``).
 
@@ -86,7 +89,14 @@ def parse_method(spec: str, check_files: bool = True) -> Method:
     if not sel or not grasp:
         raise MethodError(f"method {spec!r}: both the view selector and the grasp policy must be given")
     extra = 0
-    if sel in SELECTOR_ALIASES:
+    if sel.startswith("table:"):  # the view-outcome table (benchmarks.view_table), run by the runner like a method
+        from .view_table import parse_table_selector
+
+        try:
+            parse_table_selector(sel)
+        except ValueError as e:
+            raise MethodError(f"method {spec!r}: {e}") from None
+    elif sel in SELECTOR_ALIASES:
         sel, extra = SELECTOR_ALIASES[sel]
     elif ":" in sel:
         try:
@@ -128,6 +138,8 @@ def build(method: Method):
     from policies.grasping.registry import make_grasp_policy
     from policies.views.registry import make_selector
 
+    if method.selector.startswith("table:"):
+        return None, make_grasp_policy(method.grasp)  # a view table chooses no view: it takes them all
     return make_selector(method.selector), make_grasp_policy(method.grasp)
 
 

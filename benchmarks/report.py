@@ -73,6 +73,8 @@ def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
     for p in paths:
         for f in result_files(p):
             for r in read_jsonl(f):
+                if str(r.get("selector", "")).startswith("table:"):
+                    continue  # view-outcome tables are not methods (benchmarks.view_table)
                 by_proto.setdefault(r["protocol"], []).append(r)
     return {k: latest(v) for k, v in by_proto.items()}
 

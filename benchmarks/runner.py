@@ -265,9 +265,17 @@ class _Tally:
 
     def add(self, r: dict) -> None:
         c = self.counts.get(r["method"])
-        if c is not None and r.get("outcome") != "error":
-            c[0] += r.get("outcome") == "success"
-            c[1] += 1
+        if c is None or r.get("outcome") == "error":
+            return
+        if r.get("table"):  # a view-table trial: its grasps
+            from .view_table import table_outcome_counts
+
+            k, n = table_outcome_counts(r["table"])
+            c[0] += k
+            c[1] += n
+            return
+        c[0] += r.get("outcome") == "success"
+        c[1] += 1
 
     def text(self) -> str:
         return " | ".join(f"{m} SR {k}/{n}" + (f" {k / n:.0%}" if n else "") for m, (k, n) in self.counts.items())

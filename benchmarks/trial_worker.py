@@ -19,6 +19,7 @@ from .host import host_facts
 from .methods import Method
 from .protocol import Protocol, Trial
 from .records import RunContext, error_record, jsonable, new_record, package_version
+from .view_table import parse_table_selector, run_table_trial
 
 
 class TrialWorker:
@@ -97,13 +98,21 @@ class TrialWorker:
             setup_s = time.perf_counter() - t
             stage = "episode"
             scene = self.scenes.get(trial.scene_file, trial.scene_file)
-            play_episode(env, selector, policy, seed=trial.seed, options={"scene": scene, "target": trial.target},
-                         episode=ep, on_reset=check_reset)
-            end = ep.end
-            rec.update(outcome=end["outcome"], reason=end["outcome_reason"], executed_index=int(end["executed_index"]),
-                       p_success=ep.executed_p_success, views_taken=int(end["views_taken"]),
-                       camera_path_length=float(end["camera_path_length"]), sim_time=float(end["sim_time"]),
-                       lift_height=float(end["lift_height"]))
+            table = parse_table_selector(method.selector)
+            if table is not None:  # a view-outcome table trial: its rows, no episode of its own
+                stage = "table"
+                t = time.perf_counter()
+                rec["table"] = run_table_trial(env, policy, table, trial, scene, on_reset=check_reset)
+                rec.update(outcome="table", reason="a view-outcome table trial (its rows are in 'table')")
+                ep.timings = {"table": time.perf_counter() - t}
+            else:
+                play_episode(env, selector, policy, seed=trial.seed, options={"scene": scene, "target": trial.target},
+                             episode=ep, on_reset=check_reset)
+                end = ep.end
+                rec.update(outcome=end["outcome"], reason=end["outcome_reason"],
+                           executed_index=int(end["executed_index"]), p_success=ep.executed_p_success,
+                           views_taken=int(end["views_taken"]), camera_path_length=float(end["camera_path_length"]),
+                           sim_time=float(end["sim_time"]), lift_height=float(end["lift_height"]))
         except Exception as e:  # recorded; the run goes on
             error_record(rec, f"{type(e).__name__}: {e}", ep.stage if stage == "episode" else stage,
                          traceback.format_exc())

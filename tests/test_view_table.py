@@ -65,3 +65,39 @@ def test_offline_score_of_a_fixed_candidate_equals_its_table_entries():
 def test_bad_tables(bad, match):
     with pytest.raises(ValueError, match=match):
         vt.crossfit_best(bad)
+
+
+def test_a_table_trial_on_the_simulator_is_deterministic_and_loads(tmp_path):
+    """One quick-protocol trial, 1 view x 2 grasp seeds with the antipodal grasp, built twice through the runner:
+    the same rows bit for bit (every continuation starts from a restored snapshot), read back as arrays."""
+    from benchmarks.runner import run
+    from benchmarks.view_table import load_table, spread_subset
+
+    tables = []
+    for name in ("a", "b"):
+        s = run("quick", ["table:1x2+antipodal"], tmp_path / name, workers=0, progress=False, limit=1)
+        (rec,) = s.records
+        assert rec["outcome"] == "table" and rec["method"] == "table:1x2+antipodal", rec.get("traceback")
+        tables.append(rec["table"])
+    assert tables[0] == tables[1]
+    tab = tables[0]
+    assert len(tab["candidates"]) == 1 and len(tab["views"]) == 1 and len(tab["no_view"]["outcomes"]) == 2
+    assert tab["grasp_seeds"][0] == rec["seed"]  # seed 0 is the runner's grasp seed
+    loaded = load_table(tmp_path / "a")
+    assert loaded.outcomes[0].shape == (1, 2) and loaded.no_view[0].shape == (2,)
+    assert loaded.candidates[0] == tab["candidates"]
+    assert spread_subset(np.array([0, 1, 1, 0, 1, 1, 1]), 3) == [1, 4, 6]
+
+
+def test_table_method_strings():
+    from benchmarks.methods import MethodError, parse_method
+    from benchmarks.view_table import TableSpec, parse_table_selector
+
+    m = parse_method("table:8x4+antipodal")
+    assert (m.selector, m.grasp) == ("table:8x4", "antipodal") and parse_table_selector(m.selector) == TableSpec(8, 4)
+    assert parse_method("table:3x2").name == "table:3x2+ebm-centred"
+    with pytest.raises(MethodError, match="table:KxR"):
+        parse_method("table:8+antipodal")
+    with pytest.raises(MethodError, match="seeds must be in"):
+        parse_method("table:8x1+antipodal")
+    assert parse_table_selector("random") is None

@@ -1,0 +1,235 @@
+"""The view-outcome table of a protocol: for every trial, what one extra view at each of K candidates, and no
+extra view, does to the grasp over R grasp seeds.
+
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 8, R = 4, ebm-centred
+    activegrasp bench table --protocol paper100 --candidates 16 --seeds 6 --grasp ebm --out results/tables
+
+A table trial resets the env once, snapshots the state after the initial views (:meth:`ActiveGraspEnv.snapshot`)
+and restores it before every continuation: R grasps with no extra view, then for each of the K candidates one
+view and R grasps from the state after it. The K candidates are spread evenly over the trial's reachable ones
+(by their index on the candidate cap, which is ordered by elevation), so the subset is a function of the trial.
+Grasp seed 0 is the trial's seed (the seed the benchmark runner gives the grasp policy); seed r > 0 is derived
+from (trial seed, r).
+
+It runs through the benchmark runner as the method ``table:KxR+<grasp policy>``: one record per trial in
+``<out>/<protocol>.jsonl`` (resumable, ``--workers``, Ray, error records, sittings: as ``bench run``), whose
+``table`` field holds the rows. :func:`load_table` reads them back into the arrays of
+:mod:`benchmarks.view_table_stats`. The table's continuations all start from a restore, so their physics is not
+bit for bit the runner's trial (docs/env.md, "Snapshots"): it samples the same outcome distribution.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+TABLE_PREFIX = "table:"
+DEFAULT_CANDIDATES = 8
+DEFAULT_SEEDS = 4
+_SPEC = re.compile(r"^table:(\d+)x(\d+)$")
+
+
+@dataclass(frozen=True)
+class TableSpec:
+    """What a table trial measures."""
+
+    candidates: int = DEFAULT_CANDIDATES
+    """K: candidate views per trial, spread over the reachable ones (fewer when fewer are reachable)."""
+    seeds: int = DEFAULT_SEEDS
+    """R: grasp seeds per candidate and for the no-view row (>= 2, for the cross-fitted ceiling)."""
+
+    def __post_init__(self):
+        if not 1 <= self.candidates <= 1024:
+            raise ValueError(f"candidates must be in [1, 1024], got {self.candidates}")
+        if not 2 <= self.seeds <= 64:
+            raise ValueError(f"seeds must be in [2, 64] (the ceiling is cross-fitted on two halves), got {self.seeds}")
+
+    @property
+    def selector(self) -> str:
+        """The selector part of the method string, ``table:KxR``."""
+        return f"{TABLE_PREFIX}{self.candidates}x{self.seeds}"
+
+
+def parse_table_selector(selector: str) -> TableSpec | None:
+    """``"table:8x4"`` -> TableSpec(8, 4); None for any other selector; ValueError for a malformed ``table:``."""
+    if not selector.startswith(TABLE_PREFIX):
+        return None
+    m = _SPEC.match(selector)
+    if m is None:
+        raise ValueError(f"a view table is 'table:KxR' (K candidates, R grasp seeds, e.g. 'table:8x4'), got {selector!r}")
+    return TableSpec(int(m.group(1)), int(m.group(2)))
+
+
+def spread_subset(reachable: np.ndarray, k: int) -> list[int]:
+    """K candidate indices spread evenly over the reachable ones (all of them when K >= their number)."""
+    idx = np.flatnonzero(np.asarray(reachable))
+    if len(idx) <= k:
+        return idx.tolist()
+    return idx[np.round(np.linspace(0, len(idx) - 1, k)).astype(int)].tolist()
+
+
+def grasp_seed(trial_seed: int, r: int) -> int:
+    """The grasp policy's seed for grasp seed ``r`` of a trial (``r = 0``: the trial's own seed)."""
+    if r == 0:
+        return int(trial_seed)
+    return int(np.random.SeedSequence([int(trial_seed), int(r)]).generate_state(1)[0])
+
+
+def run_table_trial(env, policy, spec: TableSpec, trial, scene, on_reset=None) -> dict[str, Any]:
+    """One table trial on ``env`` (an ActiveGrasp env; its ``unwrapped`` is used) with grasp ``policy``.
+
+    Returns the record's ``table`` field: ``candidates`` (env indices), ``no_view`` and ``views`` (one per
+    candidate), each with per-seed ``outcomes``, ``reasons`` and ``p_success``; ``view_taken`` per candidate
+    (a refused motion leaves the candidate's grasps on the post-initial-view state, recorded as such)."""
+    from activegrasp_env.observation import views_from_observation
+
+    u = env.unwrapped
+    obs, info = u.reset(seed=trial.seed, options={"scene": scene, "target": trial.target})
+    if on_reset is not None:
+        on_reset(obs, info)
+    start = u.snapshot()
+    seeds = [grasp_seed(trial.seed, r) for r in range(spec.seeds)]
+
+    def grasps(state) -> dict[str, list]:
+        out: dict[str, list] = {"outcomes": [], "reasons": [], "p_success": []}
+        for s in seeds:
+            o = u.restore(state)
+            rows, prob = policy.predict(views_from_observation(o), max_grasps=u.max_grasps, seed=s)
+            rows = np.asarray(rows, dtype=np.float64)
+            prob = np.asarray(prob, dtype=np.float64).reshape(-1)
+            _, _, _, _, end = u.step((1, rows))
+            k = int(end["executed_index"])
+            out["outcomes"].append(end["outcome"])
+            out["reasons"].append(end["outcome_reason"])
+            out["p_success"].append(float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None)
+        return out
+
+    candidates = spread_subset(obs["candidate_mask"], spec.candidates)
+    table: dict[str, Any] = {"candidates": candidates, "grasp_seeds": seeds, "no_view": grasps(start), "views": []}
+    for c in candidates:
+        u.restore(start)
+        _, _, _, _, step = u.step((0, int(c)))
+        after = u.snapshot()
+        table["views"].append({"candidate": int(c), "view_taken": bool(step.get("view_taken")),
+                               "view_rejected": str(step.get("view_rejected", "")), **grasps(after)})
+    return table
+
+
+def table_outcome_counts(table: dict) -> tuple[int, int]:
+    """(successes, grasps) over a table record's rows, for the runner's progress bar."""
+    rows = [table["no_view"], *table["views"]]
+    outs = [o for r in rows for o in r["outcomes"]]
+    return sum(o == "success" for o in outs), len(outs)
+
+
+@dataclass
+class LoadedTable:
+    """A view-outcome table as arrays (the input of :mod:`benchmarks.view_table_stats`)."""
+
+    protocol: str
+    method: str
+    outcomes: dict[int, np.ndarray]
+    """trial -> (candidates, seeds) successes (1/0)."""
+    no_view: dict[int, np.ndarray]
+    """trial -> (seeds,) successes with no extra view."""
+    candidates: dict[int, list[int]]
+    """trial -> the env's candidate index of each row of ``outcomes``."""
+    records: list[dict]
+
+
+def load_table(path: str | Path, method: str | None = None) -> LoadedTable:
+    """Read a table from a results file or folder (``bench table``'s ``--out``); error records are left out.
+    ``method``: which table, when the file holds several (e.g. ``table:8x4+ebm-centred``)."""
+    from .records import latest_records, read_results
+
+    recs = [r for r in latest_records(read_results(path)).values() if str(r.get("selector", "")).startswith(TABLE_PREFIX)]
+    names = sorted({r["method"] for r in recs})
+    if not names:
+        raise ValueError(f"{path}: no view-table records (method 'table:KxR+<grasp policy>'); make them with "
+                         "'activegrasp bench table'")
+    if method is None:
+        if len(names) > 1:
+            raise ValueError(f"{path} holds several tables {names}: name one")
+        method = names[0]
+    if method not in names:
+        raise ValueError(f"{path}: no table {method!r}; it holds {names}")
+    out = LoadedTable(recs[0]["protocol"], method, {}, {}, {}, [])
+    for r in sorted((r for r in recs if r["method"] == method), key=lambda r: int(r["trial"])):
+        if r.get("outcome") == "error" or not r.get("table"):
+            continue
+        t, tab = int(r["trial"]), r["table"]
+        out.outcomes[t] = np.array([[o == "success" for o in v["outcomes"]] for v in tab["views"]], dtype=np.float64)
+        out.no_view[t] = np.array([o == "success" for o in tab["no_view"]["outcomes"]], dtype=np.float64)
+        out.candidates[t] = [int(v["candidate"]) for v in tab["views"]]
+        out.records.append(r)
+    return out
+
+
+def summary_markdown(table: LoadedTable) -> str:
+    """The table's figures (:func:`benchmarks.view_table_stats.summarize`) as a Markdown table."""
+    from .view_table_stats import summarize
+
+    s = summarize(table.outcomes, table.no_view)
+    k = [len(c) for c in table.candidates.values()]
+    r = [len(v) for v in table.no_view.values()]
+    rows = [("trials", f"{s.trials}"), ("candidates per trial (median)", f"{int(np.median(k))}"),
+            ("grasp seeds", f"{min(r)}" if min(r) == max(r) else f"{min(r)}-{max(r)}"),
+            ("no extra view: SR", f"{100 * s.no_view_sr:.1f} %"),
+            ("one random table view: SR", f"{100 * s.random_view_sr:.1f} %"),
+            ("ceiling (best view, cross-fitted): SR", f"{100 * s.ceiling_sr:.1f} %"),
+            ("naive ceiling (max of noisy rates, biased up)", f"{100 * s.naive_ceiling_sr:.1f} %"),
+            ("floor (worst view, cross-fitted): SR", f"{100 * s.floor_sr:.1f} %"),
+            ("headroom: ceiling - no view", f"{100 * s.headroom:+.1f} pts"),
+            ("random view - no view", f"{100 * (s.random_view_sr - s.no_view_sr):+.1f} pts"),
+            ("variance of P(success | view) across views", f"{s.view_spread:.3f}"),
+            ("variance over grasp seeds (mean p(1 - p))", f"{s.seed_spread:.3f}")]
+    head = f"**{table.protocol}**, `{table.method}`"
+    return "\n".join([head, "", "| figure | value |", "|---|---|", *[f"| {a} | {b} |" for a, b in rows]]) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``activegrasp bench table``: build (or resume) a protocol's view-outcome table, then print its figures."""
+    import argparse
+    import sys
+
+    from .methods import DEFAULT_GRASP_POLICY
+    from .runner import RunError, _count, run
+
+    ap = argparse.ArgumentParser(prog="activegrasp bench table", description=__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--protocol", required=True, help="a shipped protocol (quick, paper100, paper400) or a .toml path")
+    ap.add_argument("--candidates", type=_count(1, "--candidates"), default=DEFAULT_CANDIDATES,
+                    help=f"K candidate views per trial, spread over the reachable ones (default {DEFAULT_CANDIDATES})")
+    ap.add_argument("--seeds", type=_count(2, "--seeds"), default=DEFAULT_SEEDS,
+                    help=f"R grasp seeds per candidate and without a view (default {DEFAULT_SEEDS}; >= 2)")
+    ap.add_argument("--grasp", default=DEFAULT_GRASP_POLICY, help=f"grasp policy (default {DEFAULT_GRASP_POLICY})")
+    ap.add_argument("--out", default="results/tables", help="results folder (default: results/tables/)")
+    ap.add_argument("--workers", type=_count(0, "--workers"), default=1, help="worker processes (default 1)")
+    ap.add_argument("--threads", type=_count(1, "--threads"), default=1, help="torch threads per worker (default 1)")
+    ap.add_argument("--limit", type=_count(0, "--limit"), default=None, help="at most this many trials in this sitting")
+    ap.add_argument("--retry-errors", action="store_true", help="run again the trials recorded as errors")
+    ap.add_argument("--summary", action="store_true", help="only print the figures of the table already in --out")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        spec = TableSpec(a.candidates, a.seeds)
+        method = f"{spec.selector}+{a.grasp}"
+        if not a.summary:
+            s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
+                    retry_errors=a.retry_errors, limit=a.limit)
+            print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
+                  f"{s.skipped} were already done")
+        from .protocol import load_protocol
+
+        print(summary_markdown(load_table(Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl", method)))
+    except (RunError, ValueError, FileNotFoundError) as e:
+        print(f"activegrasp bench table: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
