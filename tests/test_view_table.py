@@ -68,25 +68,46 @@ def test_bad_tables(bad, match):
 
 
 def test_a_table_trial_on_the_simulator_is_deterministic_and_loads(tmp_path):
-    """One quick-protocol trial, 1 view x 2 grasp seeds with the antipodal grasp, built twice through the runner:
+    """One quick-protocol trial, 2 views x 2 grasp seeds with the antipodal grasp, built twice through the runner:
     the same rows bit for bit (every continuation starts from a restored snapshot), read back as arrays."""
     from benchmarks.runner import run
     from benchmarks.view_table import load_table, spread_subset
 
     tables = []
     for name in ("a", "b"):
-        s = run("quick", ["table:1x2+antipodal"], tmp_path / name, workers=0, progress=False, limit=1)
+        s = run("quick", ["table:2x2+antipodal"], tmp_path / name, workers=0, progress=False, limit=1)
         (rec,) = s.records
-        assert rec["outcome"] == "table" and rec["method"] == "table:1x2+antipodal", rec.get("traceback")
+        assert rec["outcome"] == "table" and rec["method"] == "table:2x2+antipodal", rec.get("traceback")
         tables.append(rec["table"])
     assert tables[0] == tables[1]
     tab = tables[0]
-    assert len(tab["candidates"]) == 1 and len(tab["views"]) == 1 and len(tab["no_view"]["outcomes"]) == 2
+    assert len(tab["candidates"]) == 2 and len(tab["views"]) == 2 and len(tab["no_view"]["outcomes"]) == 2
     assert tab["grasp_seeds"][0] == rec["seed"]  # seed 0 is the runner's grasp seed
     loaded = load_table(tmp_path / "a")
-    assert loaded.outcomes[0].shape == (1, 2) and loaded.no_view[0].shape == (2,)
+    assert loaded.outcomes[0].shape == (2, 2) and loaded.no_view[0].shape == (2,)
     assert loaded.candidates[0] == tab["candidates"]
     assert spread_subset(np.array([0, 1, 1, 0, 1, 1, 1]), 3) == [1, 4, 6]
+    # offline scoring: a selector that always takes the lowest (highest) index offered chooses the table's first
+    # (last) candidate, and scores exactly that row of the table
+    from benchmarks.view_table import offline_choices
+    from benchmarks.view_table_stats import offline_score
+    from policies.views.base import ViewSelector
+
+    class Lowest(ViewSelector):
+        name = "lowest"
+
+        def score(self, observation):
+            return -np.arange(len(observation["candidate_mask"]), dtype=float)
+
+    class Highest(Lowest):
+        def score(self, observation):
+            return np.arange(len(observation["candidate_mask"]), dtype=float)
+
+    for sel, row in ((Lowest(), 0), (Highest(), 1)):
+        choices = offline_choices(loaded, sel, "quick")
+        assert choices == {0: tab["candidates"][row]}
+        score = offline_score(loaded.outcomes, loaded.candidates, choices)
+        assert score.sr == pytest.approx(loaded.outcomes[0][row].mean())
 
 
 def test_table_method_strings():
