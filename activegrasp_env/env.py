@@ -232,6 +232,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self._unreachable_reasons = plan.reasons
         self._done = False
         self._needs_reset = False
+        if self.config.restore_after_reset:  # a canonical start: as every restore of a snapshot taken now
+            self.world.restore_state(self.world.save_state())
         self.timings = {"scene": t_scene - t0, "initial_views": t_views - t_scene, "candidates": time.perf_counter() - t_views}
         self.timings["reset"] = time.perf_counter() - t0
         info = {

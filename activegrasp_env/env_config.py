@@ -70,6 +70,11 @@ class EnvConfig:
     (fast: loading a scene skips the drop and settle of generating it); ``"generate"``: drop and settle a
     new scene from a seed drawn from ``np_random`` (unlimited variety); ``"auto"``: the pool when it fits
     the settings (same object set and ``num_objects``, every object available), else generation."""
+    restore_after_reset: bool = False
+    """End every reset with a snapshot and its restore (:meth:`ActiveGraspEnv.snapshot`), which clears PyBullet's
+    warm-started contacts: the episode then continues bit for bit as any later restore of a snapshot taken after
+    the reset does (what ``activegrasp bench table`` builds on; docs/env.md, "Snapshots"). Off by default, which
+    keeps the records of the paper protocols reproducible; protocols made for the view-outcome table turn it on."""
     scene_pool: str | Path | None = None
     """Directory of another scene pool (with an ``index.json``, as written by ``python -m
     benchmarks.make_scenes``); default: the shipped pool of ``object_set``."""
@@ -83,6 +88,9 @@ class EnvConfig:
         if self.gripper != "arm":
             hint = " ('free_hand' has no arm to carry the wrist camera; use World(WorldConfig(gripper='free_hand')) directly)"
             raise ValueError(f"gripper must be 'arm' for the env, got {self.gripper!r}" + (hint if self.gripper in GRIPPERS else ""))
+        if not isinstance(self.restore_after_reset, (bool, np.bool_)):
+            raise ValueError(f"restore_after_reset must be True or False, got {self.restore_after_reset!r}")
+        object.__setattr__(self, "restore_after_reset", bool(self.restore_after_reset))
         for name, low, high in (("num_objects", 1, MAX_OBJECTS), ("num_initial_views", 1, 2),
                                 ("num_candidates", 1, MAX_CANDIDATES), ("max_grasps", 1, MAX_GRASPS)):
             object.__setattr__(self, name, _int_field(name, getattr(self, name), low, high))

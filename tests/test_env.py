@@ -415,19 +415,19 @@ def test_async_vector_env_runs_an_episode():
         envs.close()
 
 
-def test_snapshot_restore_continues_bitwise(penv):
-    """Every continuation from a restored snapshot is the same, view bits and outcome; a snapshot dies with its
-    episode. (The env's docs say why the first continuation must restore too.)"""
-    env = penv.unwrapped
+def test_snapshot_restore_continues_bitwise():
+    """With ``restore_after_reset``, reset-then-view and restore-then-view give the same view bits and the same
+    outcome (the view-outcome table's premise); a snapshot dies with its episode. Without the option the first
+    continuation differs in PyBullet's warm-started contacts (docs/env.md, "Snapshots")."""
+    env = ActiveGraspEnv(restore_after_reset=True)
     obs, _ = env.reset(seed=1)
-    rows = _grasp_rows(penv)
+    rows = _grasp_rows(env)
     snap = env.snapshot()
-    assert _equal(env.restore(snap), obs)
     idx = int(np.flatnonzero(obs["candidate_mask"])[0])
     runs = []
-    for _ in range(2):
-        back = env.restore(snap)
-        assert _equal(back, obs)
+    for restored in (False, True):
+        if restored:
+            assert _equal(env.restore(snap), obs)
         after_view, _, _, _, view_info = env.step((0, idx))
         _, reward, term, _, end = env.step((1, rows))
         runs.append((after_view, view_info, reward, end))
@@ -438,3 +438,6 @@ def test_snapshot_restore_continues_bitwise(penv):
     env.reset(seed=3)
     with pytest.raises(ValueError, match="earlier episode"):
         env.restore(snap)
+    env.close()
+    with pytest.raises(ValueError, match="restore_after_reset must be True or False"):
+        ActiveGraspEnv(restore_after_reset="yes")
