@@ -18,7 +18,8 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``stats``                 Wilson intervals, the exact McNemar test and its power, ECE
 ``report``                tables, plots and the leaderboard of results; ``bench report``
 ``view_stats``            which views each method chose, from the records
-``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots; ``bench table``
+``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots
+``view_table_cli``        ``bench table``: build a table through the runner, print its figures and offline scores
 ``view_table_stats``      a view-outcome table's ceiling, floor, headroom and offline selector scores
 ``make_scenes``           regenerate the fixed benchmark scene files and scene pools
 ``demo``                  ``make demo``: a few episodes and the view sheet

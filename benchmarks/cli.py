@@ -47,7 +47,7 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "energy": ("benchmarks.speed.energy_eval", "cost of one grasp-model evaluation by network size"),
         "run": ("benchmarks.runner", "run a benchmark protocol (quick, paper100, paper400) for some methods, resumable"),
         "report": ("benchmarks.report", "tables, plots and the leaderboard of benchmark results"),
-        "table": ("benchmarks.view_table", "the view-outcome table of a protocol: every trial, K views x R grasp seeds"),
+        "table": ("benchmarks.view_table_cli", "the view-outcome table of a protocol: every trial, K views x R grasp seeds"),
         "rl": ("benchmarks.speed.rl", "RL training steps per second with 1 and 2 env workers"),
     },
     "train": {

@@ -31,7 +31,8 @@ import numpy as np
 
 from . import records as records_io
 from .host import describe, record_bits_key
-from .stats import ALPHA, POWER, ECE_BINS, detectable_difference, expected_calibration_error, mcnemar_exact, wilson  # noqa: F401
+from .stats import (ALPHA, ECE_BINS, POWER, detectable_difference, expected_calibration_error,  # noqa: F401
+                    mcnemar_exact, wilson)
 
 OUTCOMES = ("success", "drop", "fail", "invalid")
 RELIABILITY_COLUMNS = 4

@@ -4,6 +4,8 @@ extra view, does to the grasp over R grasp seeds.
     activegrasp bench table --protocol paper100 --out results/tables              # K = 8, R = 4, ebm-centred
     activegrasp bench table --protocol paper100 --candidates 16 --seeds 6 --grasp ebm --out results/tables
 
+(the command line: :mod:`benchmarks.view_table_cli`)
+
 A table trial resets the env once, snapshots the state after the initial views (:meth:`ActiveGraspEnv.snapshot`)
 and restores it before every continuation: R grasps with no extra view, then for each of the K candidates one
 view and R grasps from the state after it. The K candidates are spread evenly over the trial's reachable ones
@@ -242,54 +244,3 @@ def score_markdown(table: LoadedTable, protocol, selectors: list[str], progress:
         lines.append(f"| {name} | {sc.trials} | {100 * sc.sr:.1f} % | {100 * sc.regret:.1f} pts |")
     lines.append(f"| ceiling (cross-fitted) | {s.trials} | {100 * s.ceiling_sr:.1f} % | 0 |")
     return "\n".join(lines) + "\n"
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``activegrasp bench table``: build (or resume) a protocol's view-outcome table, then print its figures."""
-    import argparse
-    import sys
-
-    from .methods import DEFAULT_GRASP_POLICY
-    from .runner import RunError, _count, run
-
-    ap = argparse.ArgumentParser(prog="activegrasp bench table", description=__doc__.splitlines()[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--protocol", required=True, help="a shipped protocol (quick, paper100, paper400) or a .toml path")
-    ap.add_argument("--candidates", type=_count(1, "--candidates"), default=DEFAULT_CANDIDATES,
-                    help=f"K candidate views per trial, spread over the reachable ones (default {DEFAULT_CANDIDATES})")
-    ap.add_argument("--seeds", type=_count(2, "--seeds"), default=DEFAULT_SEEDS,
-                    help=f"R grasp seeds per candidate and without a view (default {DEFAULT_SEEDS}; >= 2)")
-    ap.add_argument("--grasp", default=DEFAULT_GRASP_POLICY, help=f"grasp policy (default {DEFAULT_GRASP_POLICY})")
-    ap.add_argument("--out", default="results/tables", help="results folder (default: results/tables/)")
-    ap.add_argument("--workers", type=_count(0, "--workers"), default=1, help="worker processes (default 1)")
-    ap.add_argument("--threads", type=_count(1, "--threads"), default=1, help="torch threads per worker (default 1)")
-    ap.add_argument("--limit", type=_count(0, "--limit"), default=None, help="at most this many trials in this sitting")
-    ap.add_argument("--retry-errors", action="store_true", help="run again the trials recorded as errors")
-    ap.add_argument("--summary", action="store_true", help="only print the figures of the table already in --out")
-    ap.add_argument("--score", nargs="+", default=None, metavar="SELECTOR",
-                    help="also score these view selectors offline on the table (registered names or import paths): "
-                         "each chooses among the trial's table candidates; prints expected SR and regret")
-    ap.add_argument("--no-progress", action="store_true")
-    a = ap.parse_args(argv)
-    try:
-        spec = TableSpec(a.candidates, a.seeds)
-        method = f"{spec.selector}+{a.grasp}"
-        if not a.summary:
-            s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
-                    retry_errors=a.retry_errors, limit=a.limit)
-            print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
-                  f"{s.skipped} were already done")
-        from .protocol import load_protocol
-
-        table = load_table(Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl", method)
-        print(summary_markdown(table))
-        if a.score:
-            print(score_markdown(table, a.protocol, a.score, progress=not a.no_progress))
-    except (RunError, ValueError, FileNotFoundError) as e:
-        print(f"activegrasp bench table: {e}", file=sys.stderr)
-        return 2
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

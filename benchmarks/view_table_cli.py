@@ -1,0 +1,62 @@
+"""``activegrasp bench table``: build (or resume) a protocol's view-outcome table and print its figures.
+
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 8, R = 4, ebm-centred
+    activegrasp bench table --protocol paper100 --out results/tables --summary --score random fisherrf
+
+The table itself is :mod:`benchmarks.view_table`; this module is its command line (it runs the table through
+:mod:`benchmarks.runner`, which :mod:`benchmarks.view_table` must not import).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import view_table
+from .methods import DEFAULT_GRASP_POLICY
+from .protocol import load_protocol
+from .runner import RunError, _count, run
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``activegrasp bench table``: build (or resume) a protocol's view-outcome table, then print its figures."""
+    ap = argparse.ArgumentParser(prog="activegrasp bench table", description=view_table.__doc__.splitlines()[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--protocol", required=True, help="a shipped protocol (quick, paper100, paper400) or a .toml path")
+    ap.add_argument("--candidates", type=_count(1, "--candidates"), default=view_table.DEFAULT_CANDIDATES,
+                    help="K candidate views per trial, spread over the reachable ones "
+                         f"(default {view_table.DEFAULT_CANDIDATES})")
+    ap.add_argument("--seeds", type=_count(2, "--seeds"), default=view_table.DEFAULT_SEEDS,
+                    help=f"R grasp seeds per candidate and without a view (default {view_table.DEFAULT_SEEDS}; >= 2)")
+    ap.add_argument("--grasp", default=DEFAULT_GRASP_POLICY, help=f"grasp policy (default {DEFAULT_GRASP_POLICY})")
+    ap.add_argument("--out", default="results/tables", help="results folder (default: results/tables/)")
+    ap.add_argument("--workers", type=_count(0, "--workers"), default=1, help="worker processes (default 1)")
+    ap.add_argument("--threads", type=_count(1, "--threads"), default=1, help="torch threads per worker (default 1)")
+    ap.add_argument("--limit", type=_count(0, "--limit"), default=None, help="at most this many trials in this sitting")
+    ap.add_argument("--retry-errors", action="store_true", help="run again the trials recorded as errors")
+    ap.add_argument("--summary", action="store_true", help="only print the figures of the table already in --out")
+    ap.add_argument("--score", nargs="+", default=None, metavar="SELECTOR",
+                    help="also score these view selectors offline on the table (registered names or import paths): "
+                         "each chooses among the trial's table candidates; prints expected SR and regret")
+    ap.add_argument("--no-progress", action="store_true")
+    a = ap.parse_args(argv)
+    try:
+        spec = view_table.TableSpec(a.candidates, a.seeds)
+        method = f"{spec.selector}+{a.grasp}"
+        if not a.summary:
+            s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
+                    retry_errors=a.retry_errors, limit=a.limit)
+            print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
+                  f"{s.skipped} were already done")
+        table = view_table.load_table(Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl", method)
+        print(view_table.summary_markdown(table))
+        if a.score:
+            print(view_table.score_markdown(table, a.protocol, a.score, progress=not a.no_progress))
+    except (RunError, ValueError, FileNotFoundError) as e:
+        print(f"activegrasp bench table: {e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
