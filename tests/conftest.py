@@ -14,7 +14,7 @@ import pytest
 
 SECONDS = {
     "test_rl_training.py::test_training_writes_checkpoints_logs_and_resumes": 55,
-    "test_view_table.py::test_a_table_trial_on_the_simulator_is_deterministic_and_loads": 17,
+    "test_view_table.py::test_a_table_trial_on_the_simulator_loads_and_scores_offline": 10,
     "test_doc_snippets.py::test_a_doc_example_runs_alone[docs/rl.md:153]": 22,
     "test_antipodal.py::test_ycb_clutter_success_rate": 120,
     "test_bad_input.py::test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions": 38,

@@ -67,20 +67,17 @@ def test_bad_tables(bad, match):
         vt.crossfit_best(bad)
 
 
-def test_a_table_trial_on_the_simulator_is_deterministic_and_loads(tmp_path):
-    """One quick-protocol trial, 2 views x 2 grasp seeds with the antipodal grasp, built twice through the runner:
-    the same rows bit for bit (every continuation starts from a restored snapshot), read back as arrays."""
+def test_a_table_trial_on_the_simulator_loads_and_scores_offline(tmp_path):
+    """One quick-protocol trial, 2 views x 2 grasp seeds with the antipodal grasp, built through the runner and read
+    back as arrays; offline choices score their rows. (That continuations from a restore repeat bit for bit is
+    tests/test_env.py::test_snapshot_restore_continues_bitwise.)"""
     from benchmarks.runner import run
     from benchmarks.view_table import load_table, spread_subset
 
-    tables = []
-    for name in ("a", "b"):
-        s = run("quick", ["table:2x2+antipodal"], tmp_path / name, workers=0, progress=False, limit=1)
-        (rec,) = s.records
-        assert rec["outcome"] == "table" and rec["method"] == "table:2x2+antipodal", rec.get("traceback")
-        tables.append(rec["table"])
-    assert tables[0] == tables[1]
-    tab = tables[0]
+    s = run("quick", ["table:2x2+antipodal"], tmp_path / "a", workers=0, progress=False, limit=1)
+    (rec,) = s.records
+    assert rec["outcome"] == "table" and rec["method"] == "table:2x2+antipodal", rec.get("traceback")
+    tab = rec["table"]
     assert len(tab["candidates"]) == 2 and len(tab["views"]) == 2 and len(tab["no_view"]["outcomes"]) == 2
     assert tab["grasp_seeds"][0] == rec["seed"]  # seed 0 is the runner's grasp seed
     loaded = load_table(tmp_path / "a")
