@@ -119,3 +119,50 @@ def test_table_method_strings():
     with pytest.raises(MethodError, match="seeds must be in"):
         parse_method("table:8x1+antipodal")
     assert parse_table_selector("random") is None
+
+
+def test_a_killed_table_build_resumes_without_losing_or_repeating_a_trial(tmp_path):
+    """kill -9 of `activegrasp bench table` (the CLI, its worker with it) after its first trial; the next sitting
+    runs only what is missing, and the table loads with every trial once."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from benchmarks.view_table import load_table
+
+    root = Path(__file__).resolve().parents[1]
+    proto = tmp_path / "killtable.toml"
+    proto.write_text('[protocol]\nname = "killtable"\nseed = 0\n\n[scenes]\nobject_set = "procedural"\n'
+                     'dir = "assets/scenes/procedural"\nids = [4, 5, 6]\n\n[targets]\nper_scene = 1\n\n'
+                     '[trials]\nper_target = 1\n\n[env]\n')
+    out = tmp_path / "tables"
+    cmd = [sys.executable, "-m", "benchmarks.cli", "bench", "table", "--protocol", str(proto), "--candidates", "1",
+           "--seeds", "2", "--grasp", "antipodal", "--out", str(out), "--workers", "1", "--no-progress"]
+    heartbeat = out / "killtable.sitting.json"
+    proc = subprocess.Popen(cmd, cwd=root, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.time() + 240
+        while time.time() < deadline and proc.poll() is None:
+            if heartbeat.exists() and json.loads(heartbeat.read_text())["ran"] >= 1:
+                break
+            time.sleep(0.2)
+        assert proc.poll() is None, f"the build ended before it was killed: {proc.stderr.read().decode()[-2000:]}"
+        os.killpg(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+        proc.stderr.close()
+    path = out / "killtable.jsonl"
+    first = path.read_text().splitlines()
+    assert 1 <= len(first) < 3
+    done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=400)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert f"ran {3 - len(first)} table trials" in done.stdout and f"{len(first)} were already done" in done.stdout
+    lines = path.read_text().splitlines()
+    assert lines[: len(first)] == first
+    assert sorted(json.loads(x)["trial"] for x in lines) == [0, 1, 2]
+    table = load_table(path, "table:1x2+antipodal")
+    assert sorted(table.outcomes) == [0, 1, 2] and all(y.shape == (1, 2) for y in table.outcomes.values())
