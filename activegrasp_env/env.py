@@ -233,7 +233,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         self._done = False
         self._needs_reset = False
         if self.config.restore_after_reset:  # a canonical start: as every restore of a snapshot taken now
-            self.world.restore_state(self.world.save_state())
+            for _ in range(2):  # twice: the contact cache a first restore leaves still carries the steps before it
+                self.world.restore_state(self.world.save_state())
         self.timings = {"scene": t_scene - t0, "initial_views": t_views - t_scene, "candidates": time.perf_counter() - t_views}
         self.timings["reset"] = time.perf_counter() - t0
         info = {
@@ -287,7 +288,8 @@ class ActiveGraspEnv(gym.Env, EzPickle):
         On one host, every continuation from a restore of one snapshot is bitwise the same as every other. The
         continuation that did not go through a restore is not: PyBullet warm-starts its contact solver from the
         contacts of the last steps, which a restore clears, and the ~1e-6 m that makes can change a grasp's
-        outcome. To have the first continuation match the later ones, restore right after taking the snapshot.
+        outcome. To have the first continuation match the later ones, take and restore a snapshot twice before it
+        (``restore_after_reset`` does this in every reset; docs/env.md, "Snapshots").
         Call these on ``env.unwrapped``: wrappers such as ``TimeLimit`` keep step counts a restore does not
         rewind."""
         if self._needs_reset:

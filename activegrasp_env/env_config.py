@@ -71,7 +71,7 @@ class EnvConfig:
     new scene from a seed drawn from ``np_random`` (unlimited variety); ``"auto"``: the pool when it fits
     the settings (same object set and ``num_objects``, every object available), else generation."""
     restore_after_reset: bool = False
-    """End every reset with a snapshot and its restore (:meth:`ActiveGraspEnv.snapshot`), which clears PyBullet's
+    """End every reset with two snapshot-restore cycles (:meth:`ActiveGraspEnv.snapshot`), which clear PyBullet's
     warm-started contacts: the episode then continues bit for bit as any later restore of a snapshot taken after
     the reset does (what ``activegrasp bench table`` builds on; docs/env.md, "Snapshots"). Off by default, which
     keeps the records of the paper protocols reproducible; protocols made for the view-outcome table turn it on."""

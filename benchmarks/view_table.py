@@ -1,7 +1,7 @@
 """The view-outcome table of a protocol: for every trial, what one extra view at each of K candidates, and no
 extra view, does to the grasp over R grasp seeds.
 
-    activegrasp bench table --protocol paper100 --out results/tables              # K = 8, R = 4, ebm-centred
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-centred
     activegrasp bench table --protocol paper100 --candidates 16 --seeds 6 --grasp ebm --out results/tables
 
 (the command line: :mod:`benchmarks.view_table_cli`)
@@ -15,9 +15,13 @@ from (trial seed, r).
 
 It runs through the benchmark runner as the method ``table:KxR+<grasp policy>``: one record per trial in
 ``<out>/<protocol>.jsonl`` (resumable, ``--workers``, Ray, error records, sittings: as ``bench run``), whose
-``table`` field holds the rows. :func:`load_table` reads them back into the arrays of
+``table`` field holds the rows. Each (candidate, seed) cell restores the post-initial-view state, takes the view
+and grasps (the view is retaken per seed, so no continuation starts from a restore after a view). :func:`load_table` reads them back into the arrays of
 :mod:`benchmarks.view_table_stats`. The table's continuations all start from a restore, so their physics is not
-bit for bit the runner's trial (docs/env.md, "Snapshots"): it samples the same outcome distribution.
+bit for bit the runner's trial (docs/env.md, "Snapshots"): it samples the same outcome distribution. On a protocol with
+``restore_after_reset = true`` (``oneview``) every reset ends with that restore, and each row (candidate, grasp
+seed) is the runner's own continuation: seed 0 of candidate c is, bit for bit on the host, the trial a selector
+that chose c would run (tested).
 """
 from __future__ import annotations
 
@@ -29,8 +33,8 @@ from typing import Any
 import numpy as np
 
 TABLE_PREFIX = "table:"
-DEFAULT_CANDIDATES = 8
-DEFAULT_SEEDS = 4
+DEFAULT_CANDIDATES = 6
+DEFAULT_SEEDS = 2
 _SPEC = re.compile(r"^table:(\d+)x(\d+)$")
 
 
@@ -95,28 +99,35 @@ def run_table_trial(env, policy, spec: TableSpec, trial, scene, on_reset=None) -
     start = u.snapshot()
     seeds = [grasp_seed(trial.seed, r) for r in range(spec.seeds)]
 
-    def grasps(state) -> dict[str, list]:
-        out: dict[str, list] = {"outcomes": [], "reasons": [], "p_success": []}
-        for s in seeds:
-            o = u.restore(state)
-            rows, prob = policy.predict(views_from_observation(o), max_grasps=u.max_grasps, seed=s)
-            rows = np.asarray(rows, dtype=np.float64)
-            prob = np.asarray(prob, dtype=np.float64).reshape(-1)
-            _, _, _, _, end = u.step((1, rows))
-            k = int(end["executed_index"])
-            out["outcomes"].append(end["outcome"])
-            out["reasons"].append(end["outcome_reason"])
-            out["p_success"].append(float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None)
-        return out
+    def grasp(o: dict, seed: int, out: dict[str, list]) -> None:
+        rows, prob = policy.predict(views_from_observation(o), max_grasps=u.max_grasps, seed=seed)
+        rows = np.asarray(rows, dtype=np.float64)
+        prob = np.asarray(prob, dtype=np.float64).reshape(-1)
+        _, _, _, _, end = u.step((1, rows))
+        k = int(end["executed_index"])
+        out["outcomes"].append(end["outcome"])
+        out["reasons"].append(end["outcome_reason"])
+        out["p_success"].append(float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None)
+
+    def row() -> dict[str, list]:
+        return {"outcomes": [], "reasons": [], "p_success": []}
 
     candidates = spread_subset(obs["candidate_mask"], spec.candidates)
-    table: dict[str, Any] = {"candidates": candidates, "grasp_seeds": seeds, "no_view": grasps(start), "views": []}
+    no_view = row()
+    for s in seeds:
+        grasp(u.restore(start), s, no_view)
+    table: dict[str, Any] = {"candidates": candidates, "grasp_seeds": seeds, "no_view": no_view, "views": []}
     for c in candidates:
-        u.restore(start)
-        _, _, _, _, step = u.step((0, int(c)))
-        after = u.snapshot()
-        table["views"].append({"candidate": int(c), "view_taken": bool(step.get("view_taken")),
-                               "view_rejected": str(step.get("view_rejected", "")), **grasps(after)})
+        out = row()
+        for i, s in enumerate(seeds):
+            # restore, view, grasp for every seed (not one view and a snapshot after it): the continuation is then
+            # the runner's own for that view and grasp seed, bit for bit where the protocol has restore_after_reset
+            u.restore(start)
+            o, _, _, _, step = u.step((0, int(c)))
+            if i == 0:
+                taken, rejected = bool(step.get("view_taken")), str(step.get("view_rejected", ""))
+            grasp(o, s, out)
+        table["views"].append({"candidate": int(c), "view_taken": taken, "view_rejected": rejected, **out})
     return table
 
 

@@ -1,6 +1,6 @@
 """``activegrasp bench table``: build (or resume) a protocol's view-outcome table and print its figures.
 
-    activegrasp bench table --protocol paper100 --out results/tables              # K = 8, R = 4, ebm-centred
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-centred
     activegrasp bench table --protocol paper100 --out results/tables --summary --score random fisherrf
 
 The table itself is :mod:`benchmarks.view_table`; this module is its command line (it runs the table through

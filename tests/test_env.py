@@ -422,17 +422,19 @@ def test_snapshot_restore_continues_bitwise():
     env = ActiveGraspEnv(restore_after_reset=True)
     obs, _ = env.reset(seed=1)
     rows = _grasp_rows(env)
-    snap = env.snapshot()
-    idx = int(np.flatnonzero(obs["candidate_mask"])[0])
-    runs = []
-    for restored in (False, True):
-        if restored:
-            assert _equal(env.restore(snap), obs)
-        after_view, _, _, _, view_info = env.step((0, idx))
-        _, reward, term, _, end = env.step((1, rows))
-        runs.append((after_view, view_info, reward, end))
-    assert term and _equal(runs[0], runs[1])
-    assert runs[0][0]["views_taken"] == obs["views_taken"] + 1
+    reachable = np.flatnonzero(obs["candidate_mask"])
+    for idx in (int(reachable[0]), int(reachable[-1])):  # (one restore in the reset was not enough for the last one)
+        obs, _ = env.reset(seed=1)
+        snap = env.snapshot()
+        runs = []
+        for restored in (False, True):
+            if restored:
+                assert _equal(env.restore(snap), obs)
+            after_view, _, _, _, view_info = env.step((0, idx))
+            _, reward, term, _, end = env.step((1, rows))
+            runs.append((after_view, view_info, reward, end))
+        assert term and _equal(runs[0], runs[1]), idx
+        assert runs[0][0]["views_taken"] == obs["views_taken"] + 1
     with pytest.raises(TypeError, match="EnvSnapshot"):
         env.restore({"rgb": obs["rgb"]})
     env.reset(seed=3)

@@ -1,8 +1,11 @@
 """The view-outcome table's statistics (benchmarks.view_table_stats) on synthetic tables whose truth is known."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from benchmarks import view_table_stats as vt
+from policies.views.base import ViewSelector
 
 
 def _draw(p, seeds, rng):
@@ -67,14 +70,41 @@ def test_bad_tables(bad, match):
         vt.crossfit_best(bad)
 
 
-def test_a_table_trial_on_the_simulator_loads_and_scores_offline(tmp_path):
-    """One quick-protocol trial, 2 views x 2 grasp seeds with the antipodal grasp, built through the runner and read
-    back as arrays; offline choices score their rows. (That continuations from a restore repeat bit for bit is
-    tests/test_env.py::test_snapshot_restore_continues_bitwise.)"""
-    from benchmarks.runner import run
-    from benchmarks.view_table import load_table, spread_subset
+class LowestSelector(ViewSelector):
+    """Takes the lowest candidate index offered: the table's first candidate (spread_subset keeps the ends)."""
 
-    s = run("quick", ["table:2x2+antipodal"], tmp_path / "a", workers=0, progress=False, limit=1)
+    name = "lowest"
+
+    def score(self, observation):
+        return -np.arange(len(observation["candidate_mask"]), dtype=float)
+
+
+class HighestSelector(LowestSelector):
+    name = "highest"
+
+    def score(self, observation):
+        return np.arange(len(observation["candidate_mask"]), dtype=float)
+
+
+def _oneview_like(tmp_path) -> Path:
+    """A procedural protocol of one trial shaped like ``oneview``: 1 initial view, 1 chosen view, restore_after_reset."""
+    path = tmp_path / "tiny1.toml"
+    path.write_text('[protocol]\nname = "tiny1"\nseed = 0\n\n[scenes]\nobject_set = "procedural"\n'
+                    'dir = "assets/scenes/procedural"\nids = [0]\n\n[targets]\nper_scene = 1\n\n[trials]\n'
+                    'per_target = 1\n\n[env]\nnum_initial_views = 1\nview_budget = 1\nrestore_after_reset = true\n')
+    return path
+
+
+def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path):
+    """One trial, 2 views x 2 grasp seeds with the antipodal grasp, built through the runner and read back as arrays.
+    On a restore_after_reset protocol, the runner's trial of a selector that takes a table candidate is, bit for bit,
+    that candidate's seed-0 cell (outcome, reason, p_S); offline choices score their rows."""
+    from benchmarks.runner import run
+    from benchmarks.view_table import load_table, offline_choices, spread_subset
+    from benchmarks.view_table_stats import offline_score
+
+    proto = _oneview_like(tmp_path)
+    s = run(proto, ["table:2x2+antipodal"], tmp_path / "a", workers=0, progress=False)
     (rec,) = s.records
     assert rec["outcome"] == "table" and rec["method"] == "table:2x2+antipodal", rec.get("traceback")
     tab = rec["table"]
@@ -84,27 +114,17 @@ def test_a_table_trial_on_the_simulator_loads_and_scores_offline(tmp_path):
     assert loaded.outcomes[0].shape == (2, 2) and loaded.no_view[0].shape == (2,)
     assert loaded.candidates[0] == tab["candidates"]
     assert spread_subset(np.array([0, 1, 1, 0, 1, 1, 1]), 3) == [1, 4, 6]
-    # offline scoring: a selector that always takes the lowest (highest) index offered chooses the table's first
-    # (last) candidate, and scores exactly that row of the table
-    from benchmarks.view_table import offline_choices
-    from benchmarks.view_table_stats import offline_score
-    from policies.views.base import ViewSelector
-
-    class Lowest(ViewSelector):
-        name = "lowest"
-
-        def score(self, observation):
-            return -np.arange(len(observation["candidate_mask"]), dtype=float)
-
-    class Highest(Lowest):
-        def score(self, observation):
-            return np.arange(len(observation["candidate_mask"]), dtype=float)
-
-    for sel, row in ((Lowest(), 0), (Highest(), 1)):
-        choices = offline_choices(loaded, sel, "quick")
+    for cls, row in ((LowestSelector, 0), (HighestSelector, 1)):
+        online = run(proto, [f"{__name__}:{cls.__name__}+antipodal"], tmp_path / cls.__name__, workers=0,
+                     progress=False).records[0]
+        cell = tab["views"][row]
+        assert online["views"][-1] == cell["candidate"]
+        assert (online["outcome"], online["reason"]) == (cell["outcomes"][0], cell["reasons"][0])
+        assert online["p_success"] == cell["p_success"][0]
+        # offline: the selector chooses from the table trial's own observation, and scores exactly that row
+        choices = offline_choices(loaded, cls(), proto)
         assert choices == {0: tab["candidates"][row]}
-        score = offline_score(loaded.outcomes, loaded.candidates, choices)
-        assert score.sr == pytest.approx(loaded.outcomes[0][row].mean())
+        assert offline_score(loaded.outcomes, loaded.candidates, choices).sr == pytest.approx(loaded.outcomes[0][row].mean())
 
 
 def test_table_method_strings():
