@@ -20,6 +20,7 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``view_stats``            which views each method chose, from the records
 ``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots
 ``view_table_cli``        ``bench table``: build a table through the runner, print its figures and offline scores
+``view_table_scores``     selectors scored offline on a table: their choices file, the figures, the docs block
 ``view_table_stats``      a view-outcome table's ceiling, floor, headroom and offline selector scores
 ``make_scenes``           regenerate the fixed benchmark scene files and scene pools
 ``demo``                  ``make demo``: a few episodes and the view sheet

@@ -469,11 +469,12 @@ RESULTS_DOC = "docs/results.md"
 """The page whose marked blocks hold the committed result tables: where ``--doc`` without a path writes."""
 
 
-def splice(path: str | Path, protocol: str, text: str) -> None:
-    """Replace what lies between the protocol's markers in a Markdown file with ``text``."""
+def splice(path: str | Path, protocol: str, text: str, marks: tuple[str, str] = README_MARK) -> None:
+    """Replace what lies between the protocol's markers (``marks``, formatted with its name) in a Markdown file
+    with ``text``."""
     path = Path(path)
     doc = path.read_text(encoding="utf-8")
-    start, end = (m.format(protocol) for m in README_MARK)
+    start, end = (m.format(protocol) for m in marks)
     i, j = doc.find(start), doc.find(end)
     if i < 0 or j < i:
         raise ReportError(f"{path} has no '{start}' ... '{end}' block to put the {protocol} tables in; add the two "

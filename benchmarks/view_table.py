@@ -181,42 +181,6 @@ def load_table(path: str | Path, method: str | None = None) -> LoadedTable:
     return out
 
 
-def offline_choices(table: LoadedTable, selector, protocol, env=None, progress: bool = False) -> dict[int, int]:
-    """Each table trial's choice by ``selector`` (a :class:`~policies.views.base.ViewSelector`), from the very
-    observation the table trial started from (the env's reset is deterministic on one host), with the candidate
-    mask narrowed to the trial's table candidates. ``env``: an env of the protocol's settings (made here if None)."""
-    import gymnasium as gym
-    from tqdm import tqdm
-
-    import activegrasp_env  # noqa: F401  (registers the envs)
-    from activegrasp_env.ids import env_id_for
-
-    from .protocol import load_protocol, trial_list
-
-    proto = load_protocol(protocol)
-    trials = {t.index: t for t in trial_list(proto)}
-    own = env is None
-    if own:
-        kwargs = proto.env_kwargs()
-        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
-    u = env.unwrapped
-    choices = {}
-    try:
-        for t in tqdm(sorted(table.outcomes), desc=f"{getattr(selector, 'name', 'selector')} offline",
-                      unit="trial", disable=not progress):
-            trial = trials[t]
-            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
-            mask = np.zeros_like(obs["candidate_mask"])
-            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
-            obs["candidate_mask"] = mask
-            selector.reset(trial.seed)
-            choices[t] = int(selector.select(obs))
-    finally:
-        if own:
-            env.close()
-    return choices
-
-
 def summary_markdown(table: LoadedTable) -> str:
     """The table's figures (:func:`benchmarks.view_table_stats.summarize`) as a Markdown table."""
     from .view_table_stats import summarize
@@ -237,21 +201,3 @@ def summary_markdown(table: LoadedTable) -> str:
             ("variance over grasp seeds (mean p(1 - p))", f"{s.seed_spread:.3f}")]
     head = f"**{table.protocol}**, `{table.method}`"
     return "\n".join([head, "", "| figure | value |", "|---|---|", *[f"| {a} | {b} |" for a, b in rows]]) + "\n"
-
-
-def score_markdown(table: LoadedTable, protocol, selectors: list[str], progress: bool = False) -> str:
-    """Offline scores of named selectors on a table, as a Markdown table (random-view and ceiling rows too)."""
-    from policies.views.registry import make_selector
-
-    from .view_table_stats import offline_score, summarize
-
-    s = summarize(table.outcomes, table.no_view)
-    lines = ["| selector (offline, among the table's candidates) | trials | expected SR | regret |", "|---|---|---|---|",
-             f"| a uniformly random table view | {s.trials} | {100 * s.random_view_sr:.1f} % | "
-             f"{100 * (s.ceiling_sr - s.random_view_sr):.1f} pts |"]
-    for name in selectors:
-        sc = offline_score(table.outcomes, table.candidates,
-                           offline_choices(table, make_selector(name), protocol, progress=progress))
-        lines.append(f"| {name} | {sc.trials} | {100 * sc.sr:.1f} % | {100 * sc.regret:.1f} pts |")
-    lines.append(f"| ceiling (cross-fitted) | {s.trials} | {100 * s.ceiling_sr:.1f} % | 0 |")
-    return "\n".join(lines) + "\n"

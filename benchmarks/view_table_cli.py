@@ -1,9 +1,10 @@
 """``activegrasp bench table``: build (or resume) a protocol's view-outcome table and print its figures.
 
     activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-centred
-    activegrasp bench table --protocol paper100 --out results/tables --summary --score random fisherrf
+    activegrasp bench table --protocol oneview --out results/tables --summary --score random fisherrf
+    activegrasp bench table --protocol oneview --out results/tables --summary --doc     # into docs/results.md
 
-The table itself is :mod:`benchmarks.view_table`; this module is its command line (it runs the table through
+The table itself is :mod:`benchmarks.view_table`, its offline scores :mod:`benchmarks.view_table_scores`; this module is its command line (it runs the table through
 :mod:`benchmarks.runner`, which :mod:`benchmarks.view_table` must not import).
 """
 from __future__ import annotations
@@ -12,9 +13,10 @@ import argparse
 import sys
 from pathlib import Path
 
-from . import view_table
+from . import view_table, view_table_scores
 from .methods import DEFAULT_GRASP_POLICY
 from .protocol import load_protocol
+from .report import RESULTS_DOC, ReportError, splice
 from .runner import RunError, _count, run
 
 
@@ -37,7 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--summary", action="store_true", help="only print the figures of the table already in --out")
     ap.add_argument("--score", nargs="+", default=None, metavar="SELECTOR",
                     help="also score these view selectors offline on the table (registered names or import paths): "
-                         "each chooses among the trial's table candidates; prints expected SR and regret")
+                         "each chooses among the trial's table candidates (kept in <out>/<protocol>.choices.json, "
+                         "resumable); prints expected SR and regret of every selector scored so far")
+    ap.add_argument("--doc", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
+                    help=f"write the figures and scores into PATH's '<!-- bench-table:<protocol> -->' block "
+                         f"(default {RESULTS_DOC})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     try:
@@ -48,11 +54,20 @@ def main(argv: list[str] | None = None) -> int:
                     retry_errors=a.retry_errors, limit=a.limit)
             print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
                   f"{s.skipped} were already done")
-        table = view_table.load_table(Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl", method)
+        path = Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl"
+        table = view_table.load_table(path, method)
         print(view_table.summary_markdown(table))
+        cpath = view_table_scores.choices_path(path)
         if a.score:
-            print(view_table.score_markdown(table, a.protocol, a.score, progress=not a.no_progress))
-    except (RunError, ValueError, FileNotFoundError) as e:
+            view_table_scores.score_selectors(table, a.protocol, a.score, cpath, progress=not a.no_progress)
+        choices = view_table_scores.read_choices(cpath, table)
+        if choices:
+            print(view_table_scores.scores_markdown(table, choices))
+        if a.doc:
+            splice(a.doc, table.protocol, view_table_scores.table_doc_markdown(table, choices),
+                   marks=view_table_scores.TABLE_MARK)
+            print(f"wrote the {table.protocol} table figures into {a.doc}")
+    except (RunError, ReportError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp bench table: {e}", file=sys.stderr)
         return 2
     return 0

@@ -100,7 +100,9 @@ def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path
     On a restore_after_reset protocol, the runner's trial of a selector that takes a table candidate is, bit for bit,
     that candidate's seed-0 cell (outcome, reason, p_S); offline choices score their rows."""
     from benchmarks.runner import run
-    from benchmarks.view_table import load_table, offline_choices, spread_subset
+    from benchmarks.view_table import load_table, spread_subset
+    from benchmarks.view_table_scores import (choices_path, offline_choices, read_choices, score_selectors,
+                                              scores_markdown, table_doc_markdown)
     from benchmarks.view_table_stats import offline_score
 
     proto = _oneview_like(tmp_path)
@@ -125,6 +127,28 @@ def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path
         choices = offline_choices(loaded, cls(), proto)
         assert choices == {0: tab["candidates"][row]}
         assert offline_score(loaded.outcomes, loaded.candidates, choices).sr == pytest.approx(loaded.outcomes[0][row].mean())
+    # registered selectors by name, their choices kept beside the table and read back for the figures
+    cpath = choices_path(tmp_path / "a" / "tiny1.jsonl")
+    assert cpath.name == "tiny1.choices.json"
+    got = score_selectors(loaded, proto, ["random"], cpath)
+    assert set(got) == {"random"} and got["random"][0] in tab["candidates"]
+    assert score_selectors(loaded, proto, ["random"], cpath) == got  # nothing left to choose: read back, no reset
+    md = scores_markdown(loaded, read_choices(cpath, loaded))
+    assert "| random | 1 |" in md and "| ceiling (cross-fitted) | 1 |" in md and "| no extra view | 1 |" in md
+    assert md in table_doc_markdown(loaded, read_choices(cpath, loaded))
+    with pytest.raises(ValueError, match="did you mean 'random'"):
+        score_selectors(loaded, proto, ["randm"], cpath)
+    # the command line writes the same block into a page's markers, and says so when the page has none
+    from benchmarks import view_table_cli
+
+    doc = tmp_path / "page.md"
+    doc.write_text("# page\n\n<!-- bench-table:tiny1 -->\nold\n<!-- /bench-table:tiny1 -->\n")
+    args = ["--protocol", str(proto), "--candidates", "2", "--grasp", "antipodal", "--out", str(tmp_path / "a"),
+            "--summary", "--doc", str(doc)]
+    assert view_table_cli.main(args) == 0
+    assert table_doc_markdown(loaded, read_choices(cpath, loaded)) in doc.read_text() and "old" not in doc.read_text()
+    doc.write_text("# no block\n")
+    assert view_table_cli.main(args) == 2
 
 
 def test_table_method_strings():

@@ -1,0 +1,173 @@
+"""Offline scores of view selectors on a view-outcome table: their choices, kept in a file, and the figures.
+
+    activegrasp bench table --protocol oneview --out results/tables --score random fisherrf breyer activegrasp
+    activegrasp bench table --protocol oneview --out results/tables --summary --doc     # into docs/results.md
+
+A selector's offline choice for a table trial is what it picks from the observation the table trial started from
+(the env's reset is deterministic on one host), with the candidate mask narrowed to the trial's table candidates.
+Choosing is the slow part (a reset per trial, then each selector's decision: seconds for the Gaussian-map
+selectors), so the choices are kept in ``<out>/<protocol>.choices.json`` beside the table, per selector and trial,
+written after every trial: an interrupted scoring resumes, a selector added later is scored alone, and the
+figures (:func:`scores_markdown`) and the docs block (``--doc``) are made from the file without the simulator.
+The file records the table it belongs to and the bits key of the host that chose (a choice made elsewhere may
+differ where the reset's bits do: docs/benchmark.md, "Across hosts").
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .view_table import LoadedTable, summary_markdown
+
+TABLE_MARK = "<!-- bench-table:{} -->", "<!-- /bench-table:{} -->"
+"""Markers around a protocol's generated table figures in a Markdown file (``bench table --doc``)."""
+
+
+def choices_path(table_file: str | Path) -> Path:
+    """``<out>/<protocol>.jsonl`` -> ``<out>/<protocol>.choices.json``."""
+    p = Path(table_file)
+    return p.with_name(p.name[: -len(".jsonl")] + ".choices.json" if p.name.endswith(".jsonl") else p.name + ".choices.json")
+
+
+def read_choices(path: str | Path, table: LoadedTable) -> dict[str, dict[int, int]]:
+    """selector -> {trial: chosen candidate} from a choices file (empty if there is none). A file made for another
+    table (method or protocol) is an error."""
+    path = Path(path)
+    if not path.exists():
+        return {}
+    data = json.loads(path.read_text(encoding="utf-8"))
+    if (data.get("protocol"), data.get("table")) != (table.protocol, table.method):
+        raise ValueError(f"{path} holds choices for {data.get('protocol')!r} table {data.get('table')!r}, not "
+                         f"{table.protocol!r} table {table.method!r}: move it aside or point --out elsewhere")
+    return {name: {int(t): int(c) for t, c in sel["trials"].items()} for name, sel in data["selectors"].items()}
+
+
+def _write(path: Path, data: dict) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+
+
+def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | Path, env=None,
+                    progress: bool = False) -> dict[str, dict[int, int]]:
+    """Choose, for every table trial a named selector has no choice for yet, and keep the choices in ``path``
+    (after every trial). One reset per trial serves every selector. Returns every selector's choices in the file."""
+    import gymnasium as gym
+    from tqdm import tqdm
+
+    import activegrasp_env  # noqa: F401  (registers the envs)
+    from activegrasp_env.ids import env_id_for
+    from policies.views.registry import make_selector
+
+    from .host import host_facts
+    from .protocol import load_protocol, trial_list
+
+    path = Path(path)
+    have = read_choices(path, table)
+    facts_key = host_facts().get("bits_key")
+    if path.exists():
+        data = json.loads(path.read_text(encoding="utf-8"))
+        if facts_key not in str(data.get("bits_key")).split("+"):
+            data["bits_key"] = f"{data.get('bits_key')}+{facts_key}"  # choices made on more than one host
+    else:
+        data = {"protocol": table.protocol, "table": table.method, "bits_key": facts_key, "selectors": {}}
+    selectors = {n: make_selector(n) for n in names}  # an unknown name fails before any work
+    todo = [t for t in sorted(table.outcomes) if any(t not in have.get(n, {}) for n in names)]
+    if not todo:
+        return read_choices(path, table)
+    proto = load_protocol(protocol)
+    if proto.name != table.protocol:
+        raise ValueError(f"the table is of protocol {table.protocol!r}, not {proto.name!r}")
+    trials = {t.index: t for t in trial_list(proto)}
+    own = env is None
+    if own:
+        kwargs = proto.env_kwargs()
+        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
+    u = env.unwrapped
+    try:
+        for t in tqdm(todo, desc=f"offline choices ({', '.join(names)})", unit="trial", disable=not progress):
+            trial = trials[t]
+            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
+            mask = np.zeros_like(obs["candidate_mask"])
+            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
+            for name, sel in selectors.items():
+                if t in have.get(name, {}):
+                    continue
+                o = dict(obs, candidate_mask=mask.copy())
+                sel.reset(trial.seed)
+                t0 = time.perf_counter()
+                choice = int(sel.select(o))
+                entry = data["selectors"].setdefault(name, {"trials": {}, "select_s": {}})
+                entry["trials"][str(t)] = choice
+                entry.setdefault("select_s", {})[str(t)] = round(time.perf_counter() - t0, 3)
+                have.setdefault(name, {})[t] = choice
+            _write(path, data)
+    finally:
+        if own:
+            env.close()
+    return read_choices(path, table)
+
+
+def offline_choices(table: LoadedTable, selector, protocol, env=None) -> dict[int, int]:
+    """Each table trial's choice by one ``selector`` object (a :class:`~policies.views.base.ViewSelector`, e.g. a
+    user's, unregistered), not kept in a file."""
+    import gymnasium as gym
+
+    import activegrasp_env  # noqa: F401
+    from activegrasp_env.ids import env_id_for
+
+    from .protocol import load_protocol, trial_list
+
+    proto = load_protocol(protocol)
+    trials = {t.index: t for t in trial_list(proto)}
+    own = env is None
+    if own:
+        kwargs = proto.env_kwargs()
+        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
+    u = env.unwrapped
+    out = {}
+    try:
+        for t in sorted(table.outcomes):
+            trial = trials[t]
+            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
+            mask = np.zeros_like(obs["candidate_mask"])
+            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
+            selector.reset(trial.seed)
+            out[t] = int(selector.select(dict(obs, candidate_mask=mask)))
+    finally:
+        if own:
+            env.close()
+    return out
+
+
+def scores_markdown(table: LoadedTable, choices: dict[str, dict[int, int]]) -> str:
+    """Expected SR and regret of every selector in ``choices`` on the trials it chose for, as a Markdown table
+    (the random-view and ceiling rows on the whole table beside them)."""
+    from .view_table_stats import offline_score, summarize
+
+    s = summarize(table.outcomes, table.no_view)
+    lines = ["| selector (offline, among the table's candidates) | trials | expected SR | regret |", "|---|---|---|---|",
+             f"| no extra view | {s.trials} | {100 * s.no_view_sr:.1f} % | {100 * (s.ceiling_sr - s.no_view_sr):.1f} pts |",
+             f"| a uniformly random table view | {s.trials} | {100 * s.random_view_sr:.1f} % | "
+             f"{100 * (s.ceiling_sr - s.random_view_sr):.1f} pts |"]
+    for name in sorted(choices):
+        ch = {t: c for t, c in choices[name].items() if t in table.outcomes}
+        if not ch:
+            continue
+        sc = offline_score({t: table.outcomes[t] for t in ch}, {t: table.candidates[t] for t in ch}, ch)
+        lines.append(f"| {name} | {sc.trials} | {100 * sc.sr:.1f} % | {100 * sc.regret:.1f} pts |")
+    lines.append(f"| ceiling (cross-fitted) | {s.trials} | {100 * s.ceiling_sr:.1f} % | 0 |")
+    return "\n".join(lines) + "\n"
+
+
+def table_doc_markdown(table: LoadedTable, choices: dict[str, dict[int, int]]) -> str:
+    """The docs block of a table: its figures and, if any selector was scored, the offline scores."""
+    text = summary_markdown(table)
+    if choices:
+        text += "\n" + scores_markdown(table, choices)
+    return text
