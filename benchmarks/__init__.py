@@ -22,6 +22,7 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``view_table_cli``        ``bench table``: build a table through the runner, print its figures and offline scores
 ``view_table_scores``     selectors scored offline on a table: their choices file, the figures, the docs block
 ``view_table_stats``      a view-outcome table's ceiling, floor, headroom and offline selector scores
+``target_visibility``     how much of each scene object the first initial view sees (the ``least-visible`` target rule)
 ``make_scenes``           regenerate the fixed benchmark scene files and scene pools
 ``demo``                  ``make demo``: a few episodes and the view sheet
 ``view_sheet``            contact sheets of RGB-D views (the demo's picture)

@@ -8,14 +8,18 @@ scene, target, repetition and seed. The file format, the target rule and the see
 
     [protocol]                       # name (required), description, seed
     [scenes]                         # object_set, dir, count | ids, num_objects
-    [targets]                        # per_scene, max_min_extent
+    [targets]                        # per_scene, max_min_extent, rule, max_visible_fraction
     [trials]                         # per_target
     [env]                            # num_initial_views, view_budget, num_candidates, image_size, renderer, max_grasps, view_cost, restore_after_reset
 
 **Targets** of a scene: the scene file's own target first, then ``per_scene - 1`` more objects of the scene
 drawn without replacement by ``numpy.random.default_rng([1, seed, scene_seed])`` among its other objects of
 *graspable size* (smallest side of the object's box <= ``max_min_extent``, 0.075 m: the Panda opens 8 cm),
-then, if too few are graspable, among the rest. **Trial order** is repetition-major (every scene and target
+then, if too few are graspable, among the rest (``rule = "seeded"``, the default). With ``rule =
+"least-visible"`` the targets are the scene's graspable-size objects that the first fixed initial view sees least:
+visible fraction (``benchmarks.target_visibility``, committed as ``<scene dir>/visibility.json``) below
+``max_visible_fraction`` (0.8), least visible first, at most ``per_scene``; a scene may give fewer or none.
+**Trial order** is repetition-major (every scene and target
 once, then again), so a protocol with ``per_target = 1`` is a prefix of the same protocol with more
 repetitions. **Seeds**: the trial (scene seed ``s``, target ``t``, repetition ``r``) of a protocol with seed
 ``p`` has seed ``SeedSequence([2, p, s, t, r]).generate_state(1)[0]``, so it does not depend on which other
@@ -47,6 +51,8 @@ RENDERERS = ("tiny", "egl")
 ENV_KEYS = ("num_initial_views", "view_budget", "num_candidates", "image_size", "renderer", "max_grasps", "view_cost",
             "restore_after_reset")
 """The env settings a protocol may fix (the rest are the env's defaults)."""
+TARGET_RULES = ("seeded", "least-visible")
+"""The target rules of ``[targets] rule`` (module docstring)."""
 TARGET_STREAM, TRIAL_STREAM = 1, 2
 """First words of the seed sequences of the target draw and of the trial seeds (keeps the streams apart)."""
 
@@ -72,6 +78,10 @@ class Protocol:
     num_objects: int = 10
     targets_per_scene: int = 1
     target_max_min_extent: float = 0.075
+    target_rule: str = "seeded"
+    """``"seeded"`` (the scene's own target, then seeded draws) or ``"least-visible"`` (module docstring)."""
+    target_max_visible: float = 0.8
+    """With ``"least-visible"``: only objects whose visible fraction in the first initial view is below this."""
     trials_per_target: int = 1
     env: dict = field(default_factory=dict)
     """Env settings (keys of :data:`ENV_KEYS`); object_set and num_objects come from ``[scenes]``."""
@@ -97,6 +107,8 @@ class Protocol:
         """JSON-safe dict of the settings (the scene folder as given in the file is not kept: it is resolved)."""
         d = dataclasses.asdict(self)
         d["scene_ids"] = None if self.scene_ids is None else list(self.scene_ids)
+        if self.target_rule == "seeded":  # not written for the default rule: the older protocols keep their hashes
+            del d["target_rule"], d["target_max_visible"]
         return d
 
 
@@ -124,7 +136,7 @@ class Trial:
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "protocol": ("name", "description", "seed"),
     "scenes": ("object_set", "dir", "count", "ids", "num_objects"),
-    "targets": ("per_scene", "max_min_extent"),
+    "targets": ("per_scene", "max_min_extent", "rule", "max_visible_fraction"),
     "trials": ("per_target",),
     "env": ENV_KEYS,
 }
@@ -206,6 +218,12 @@ def parse_protocol(data: dict, base_dir: str | os.PathLike | None = None, source
 
     per_scene = _integer("targets.per_scene", t.get("per_scene", 1), 1, num_objects)
     max_extent = _number("targets.max_min_extent", t.get("max_min_extent", 0.075), 0.0)
+    rule = _choice("targets.rule", t.get("rule", "seeded"), TARGET_RULES)
+    if "max_visible_fraction" in t and rule != "least-visible":
+        raise ProtocolError("targets.max_visible_fraction belongs to rule = \"least-visible\"")
+    max_visible = _number("targets.max_visible_fraction", t.get("max_visible_fraction", 0.8), 0.0)
+    if max_visible > 1.0:
+        raise ProtocolError(f"targets.max_visible_fraction must be in [0, 1], got {max_visible}")
     per_target = _integer("trials.per_target", r.get("per_target", 1), 1)
 
     env = dict(e)
@@ -220,7 +238,8 @@ def parse_protocol(data: dict, base_dir: str | os.PathLike | None = None, source
         raise ProtocolError(f"[env]: {err}") from None
     proto = Protocol(name=name, description=description, seed=seed, object_set=object_set, scene_dir=str(scene_dir),
                      scene_count=count, scene_ids=ids, num_objects=num_objects, targets_per_scene=per_scene,
-                     target_max_min_extent=max_extent, trials_per_target=per_target, env=env, source=source)
+                     target_max_min_extent=max_extent, target_rule=rule, target_max_visible=max_visible,
+                     trials_per_target=per_target, env=env, source=source)
     scene_entries(proto)  # the scenes must exist now, not when a worker starts
     return proto
 
@@ -322,6 +341,19 @@ def choose_targets(scene, per_scene: int, seed: int, max_min_extent: float,
     return [own] + picked[: per_scene - 1]
 
 
+def least_visible_targets(scene, fractions: list[float], per_scene: int, max_visible: float, max_min_extent: float,
+                          extents: Callable[[str], tuple[float, float, float]]) -> list[int]:
+    """The ``least-visible`` targets of one scene: its graspable-size objects whose visible fraction in the first
+    initial view is below ``max_visible`` (and known), least visible first (ties: scene order), at most
+    ``per_scene``. A scene may give none."""
+    if len(fractions) != len(scene.objects):
+        raise ProtocolError(f"the visibility figures have {len(fractions)} objects, the scene {len(scene.objects)}: "
+                            "remeasure them (python -m benchmarks.target_visibility)")
+    ok = [i for i, f in enumerate(fractions)
+          if math.isfinite(f) and f < max_visible and min(extents(scene.objects[i].name)) <= max_min_extent]
+    return sorted(ok, key=lambda i: (fractions[i], i))[:per_scene]
+
+
 def trial_seed(protocol_seed: int, scene_seed: int, target: int, repeat: int) -> int:
     """The seed of one trial (env reset, view selector, grasp policy)."""
     ss = np.random.SeedSequence([TRIAL_STREAM, protocol_seed, scene_seed & 0xFFFFFFFF, target, repeat])
@@ -340,11 +372,23 @@ def trial_list(proto: Protocol, extents: Callable[[str], tuple[float, float, flo
             raise ProtocolError(f"{path} is a {scene.object_set!r} scene of {len(scene.objects)} objects; the protocol "
                                 f"asks for {proto.object_set!r} scenes of scenes.num_objects = {proto.num_objects}")
         scenes.append((path, scene))
-    if proto.targets_per_scene > 1 and extents is None:
+    if (proto.targets_per_scene > 1 or proto.target_rule == "least-visible") and extents is None:
         extents = object_extents(proto.object_set)
-    per_scene = [(path, scene, choose_targets(scene, proto.targets_per_scene, proto.seed, proto.target_max_min_extent,
-                                              extents) if proto.targets_per_scene > 1 else [int(scene.target)])
-                 for path, scene in scenes]
+    if proto.target_rule == "least-visible":
+        from .target_visibility import load_visibility
+
+        vis = load_visibility(proto.scene_dir)
+        missing = [path.stem for path, _ in scenes if path.stem not in vis]
+        if missing:
+            raise ProtocolError(f"{Path(proto.scene_dir) / 'visibility.json'} has no figures for scenes {missing}: "
+                                f"rerun `python -m benchmarks.target_visibility --scenes {proto.scene_dir}`")
+        per_scene = [(path, scene, least_visible_targets(scene, vis[path.stem], proto.targets_per_scene,
+                                                         proto.target_max_visible, proto.target_max_min_extent, extents))
+                     for path, scene in scenes]
+    else:
+        per_scene = [(path, scene, choose_targets(scene, proto.targets_per_scene, proto.seed, proto.target_max_min_extent,
+                                                  extents) if proto.targets_per_scene > 1 else [int(scene.target)])
+                     for path, scene in scenes]
     trials = []
     for rep in range(proto.trials_per_target):
         for path, scene, targets in per_scene:

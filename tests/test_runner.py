@@ -86,6 +86,43 @@ def _strip(records):
 
 
 # --------------------------------------------------------------------------------------------------------- protocols
+def test_least_visible_targets_rule(tmp_path):
+    """rule = "least-visible": graspable-size objects under the visibility cut, least visible first, from the
+    committed figures; the older protocols keep their hashes (the rule's fields are not in their settings)."""
+    from benchmarks.protocol import least_visible_targets
+    from benchmarks.target_visibility import load_visibility
+    from activegrasp_env.scene import Scene
+
+    scene = Scene.load(ROOT / "assets/scenes/procedural/0000.json")
+    n = len(scene.objects)
+    small = lambda name: (0.05, 0.05, 0.05)  # noqa: E731
+    fr = [0.9, 0.3, float("nan"), 0.0, 0.84, 0.3] + [1.0] * (n - 6)
+    assert least_visible_targets(scene, fr, 10, 0.85, 0.075, small) == [3, 1, 5, 4]
+    assert least_visible_targets(scene, fr, 2, 0.85, 0.075, small) == [3, 1]
+    assert least_visible_targets(scene, fr, 10, 0.85, 0.075, lambda name: (0.2, 0.2, 0.2)) == []  # none graspable
+    with pytest.raises(ProtocolError, match="remeasure"):
+        least_visible_targets(scene, fr[:3], 10, 0.85, 0.075, small)
+    proto = load_protocol("occluded")
+    trials = trial_list(proto)
+    vis = load_visibility(ROOT / "assets/scenes/ycb")
+    assert len(trials) == 4 * len({(t.scene, t.target) for t in trials}) == 204
+    assert all(vis[t.scene][t.target] < 0.85 for t in trials)
+    assert "target_rule" not in load_protocol("paper100").to_dict()
+    assert protocol_hash(load_protocol("paper100"), trial_list(load_protocol("paper100"))) == "f38b0e527ee85e88"
+    with pytest.raises(ProtocolError, match="targets.rule must be one of"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"rule": "hidden"}})
+    with pytest.raises(ProtocolError, match="belongs to rule"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"max_visible_fraction": 0.5}})
+    # a scene folder without the figures: the error says how to make them
+    text = (ROOT / "benchmarks/protocols/occluded.toml").read_text().replace('dir = "assets/scenes/ycb"', f'dir = "{tmp_path}"')
+    import shutil
+    for f in ("index.json", "0000.json"):
+        shutil.copy(ROOT / "assets/scenes/ycb" / f, tmp_path / f)
+    (tmp_path / "o.toml").write_text(text.replace("count = 20", "count = 1"))
+    with pytest.raises(FileNotFoundError, match="python -m benchmarks.target_visibility"):
+        trial_list(load_protocol(tmp_path / "o.toml"))
+
+
 def test_quick_protocol_trials():
     proto = load_protocol("quick")
     trials = trial_list(proto)
@@ -166,7 +203,7 @@ def test_protocol_errors_name_the_field(tmp_path, text, match):
 
 
 def test_protocol_names_and_paths(tmp_path):
-    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['oneview', 'paper100', 'paper400', 'quick'\]"):
+    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['occluded', 'oneview', 'paper100', 'paper400', 'quick'\]"):
         load_protocol("paper40")
     with pytest.raises(ProtocolError, match="does not exist"):
         load_protocol(tmp_path / "missing.toml")
