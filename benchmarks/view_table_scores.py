@@ -151,17 +151,25 @@ def scores_markdown(table: LoadedTable, choices: dict[str, dict[int, int]]) -> s
     from .view_table_stats import offline_score, summarize
 
     s = summarize(table.outcomes, table.no_view)
-    lines = ["| selector (offline, among the table's candidates) | trials | expected SR | regret |", "|---|---|---|---|",
-             f"| no extra view | {s.trials} | {100 * s.no_view_sr:.1f} % | {100 * (s.ceiling_sr - s.no_view_sr):.1f} pts |",
-             f"| a uniformly random table view | {s.trials} | {100 * s.random_view_sr:.1f} % | "
-             f"{100 * (s.ceiling_sr - s.random_view_sr):.1f} pts |"]
+
+    def row(name: str, trials: int, sr: float, low: float, high: float) -> str:
+        return f"| {name} | {trials} | {100 * sr:.1f} % | {100 * (low - sr):.1f} pts | {100 * (high - sr):.1f} pts |"
+
+    lines = ["| selector (offline, among the table's candidates) | trials | expected SR | regret | regret to the naive "
+             "ceiling |", "|---|---|---|---|---|",
+             row("no extra view", s.trials, s.no_view_sr, s.ceiling_sr, s.naive_ceiling_sr),
+             row("a uniformly random table view", s.trials, s.random_view_sr, s.ceiling_sr, s.naive_ceiling_sr)]
     for name in sorted(choices):
         ch = {t: c for t, c in choices[name].items() if t in table.outcomes}
         if not ch:
             continue
         sc = offline_score({t: table.outcomes[t] for t in ch}, {t: table.candidates[t] for t in ch}, ch)
-        lines.append(f"| {name} | {sc.trials} | {100 * sc.sr:.1f} % | {100 * sc.regret:.1f} pts |")
-    lines.append(f"| ceiling (cross-fitted) | {s.trials} | {100 * s.ceiling_sr:.1f} % | 0 |")
+        naive = float(np.mean([table.outcomes[t].mean(axis=1).max() for t in ch]))
+        lines.append(row(name, sc.trials, sc.sr, sc.ceiling_sr, naive))
+    lines += [row("ceiling (cross-fitted)", s.trials, s.ceiling_sr, s.ceiling_sr, s.naive_ceiling_sr), "",
+              "The regret is to the cross-fitted ceiling, a lower bound on the best view's SR (with 2 seeds it chooses "
+              "on one grasp), so it can be negative; the naive ceiling is an upper bound. A selector's rows cover "
+              "the trials it was scored on (its own ceilings)."]
     return "\n".join(lines) + "\n"
 
 

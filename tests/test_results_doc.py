@@ -43,3 +43,24 @@ def test_the_readme_headline_quotes_the_generated_rows():
     results = (ROOT / rp.RESULTS_DOC).read_text().splitlines()
     for row in rows:
         assert row in results, f"README row not in {rp.RESULTS_DOC}: {row}"
+
+
+TABLES = ("oneview",)  # the committed view-outcome tables under results/tables/
+
+
+def test_the_committed_table_blocks_are_up_to_date():
+    """docs/results.md's view-outcome table blocks are what the committed table and choices files give (no
+    simulator: the offline choices are read from the choices file)."""
+    from benchmarks import view_table_scores as vs
+    from benchmarks.view_table import load_table
+
+    committed = (ROOT / rp.RESULTS_DOC).read_text()
+    for proto in TABLES:
+        start, end = (m.format(proto) for m in vs.TABLE_MARK)
+        assert committed.count(start) == 1 == committed.count(end)
+        block = committed[committed.index(start) + len(start): committed.index(end)].strip("\n")
+        path = ROOT / "results" / "tables" / f"{proto}.jsonl"
+        table = load_table(path)
+        text = vs.table_doc_markdown(table, vs.read_choices(vs.choices_path(path), table)).rstrip("\n")
+        assert block == text, (f"the {proto} table block of {rp.RESULTS_DOC} is out of date: rerun `activegrasp bench "
+                               f"table --protocol {proto} --out results/tables --summary --doc`")
