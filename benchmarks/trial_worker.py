@@ -133,12 +133,30 @@ class TrialWorker:
         self._methods.pop(method.name, None)
 
 
+def _exit_with_parent(poll_s: float = 1.0) -> None:
+    """End this process within ``poll_s`` of its parent's death (a runner killed by SIGTERM or SIGKILL alone, not
+    its process group), rather than at the end of the trial in flight, whose record has nowhere to go."""
+    import os
+    import threading
+
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(poll_s)
+            if os.getppid() != parent:
+                os._exit(0)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
 def worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None,
                 scenes: dict[str, dict]) -> None:
     """A worker process: trials in, records out, until told to stop or the parent goes away."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    _exit_with_parent()
     worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
     try:
         while True:

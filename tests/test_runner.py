@@ -6,6 +6,7 @@ numbers are checked against values worked out by hand from a small hand-written 
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -449,6 +450,43 @@ def test_kill_minus_9_and_resume(tmp_path):
     assert resumed["ran"] == summary.ran and "interrupted" not in resumed
     assert not heartbeat.exists()
     assert "(killed; to its last trial)" in rp.sittings_markdown([killed])
+
+
+def test_workers_exit_when_the_runner_alone_is_killed(tmp_path):
+    """SIGKILL to the runner's process only (not its group, as a scheduler may do): its workers end within seconds,
+    not after the trial in flight."""
+    proto = _protocol_file(tmp_path, "orphans", [4, 5, 6, 7])
+    out = tmp_path / "res"
+    cmd = [sys.executable, "-m", "benchmarks.runner", "--protocol", str(proto), "--methods", "random+antipodal",
+           "--out", str(out), "--workers", "2", "--no-progress", "--no-table"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline, children = time.time() + 120, []
+        while time.time() < deadline and proc.poll() is None and len(children) < 2:
+            children = [int(c) for c in Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()]
+            children = [c for c in children if "activegrasp-bench-worker" in _cmdline(c) or "spawn_main" in _cmdline(c)]
+            time.sleep(0.2)
+        assert len(children) == 2, "the workers did not start"
+        heartbeat = out / "orphans.sitting.json"
+        while time.time() < deadline and not (heartbeat.exists() and json.loads(heartbeat.read_text())["ran"] >= 1):
+            time.sleep(0.1)
+        os.kill(proc.pid, signal.SIGKILL)  # both workers are now in a trial (of about 10 s)
+        proc.wait(timeout=10)
+        deadline = time.time() + 4
+        while time.time() < deadline and any(Path(f"/proc/{c}").exists() and "spawn_main" in _cmdline(c) for c in children):
+            time.sleep(0.2)
+        alive = [c for c in children if Path(f"/proc/{c}").exists() and "spawn_main" in _cmdline(c)]
+        assert not alive, f"workers {alive} outlived the runner"
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+    except OSError:
+        return ""
 
 
 def test_a_trial_that_raises_is_recorded_and_the_others_go_on(tmp_path, monkeypatch):
