@@ -18,7 +18,6 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -53,19 +52,47 @@ def _write(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+def table_observations(table: LoadedTable, protocol, trials: list[int] | None = None, env=None):
+    """Yield ``(trial, observation)`` for the table's trials (or ``trials``): the observation the table trial started
+    from (the env's reset is deterministic on one host), its candidate mask narrowed to the trial's table
+    candidates. ``env``: an env of the protocol's settings (made here, and closed, if None)."""
+    import gymnasium as gym
+
+    import activegrasp_env  # noqa: F401  (registers the envs)
+    from activegrasp_env.ids import env_id_for
+
+    from .protocol import load_protocol, trial_list
+
+    proto = load_protocol(protocol)
+    if proto.name != table.protocol:
+        raise ValueError(f"the table is of protocol {table.protocol!r}, not {proto.name!r}")
+    by_index = {t.index: t for t in trial_list(proto)}
+    own = env is None
+    if own:
+        kwargs = proto.env_kwargs()
+        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
+    u = env.unwrapped
+    try:
+        for t in (sorted(table.outcomes) if trials is None else trials):
+            trial = by_index[t]
+            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
+            mask = np.zeros_like(obs["candidate_mask"])
+            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
+            yield trial, dict(obs, candidate_mask=mask)
+    finally:
+        if own:
+            env.close()
+
+
 def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | Path, env=None,
                     progress: bool = False) -> dict[str, dict[int, int]]:
     """Choose, for every table trial a named selector has no choice for yet, and keep the choices in ``path``
     (after every trial). One reset per trial serves every selector. Returns every selector's choices in the file."""
-    import gymnasium as gym
     from tqdm import tqdm
 
-    import activegrasp_env  # noqa: F401  (registers the envs)
-    from activegrasp_env.ids import env_id_for
     from policies.views.registry import make_selector
 
     from .host import host_facts
-    from .protocol import load_protocol, trial_list
 
     path = Path(path)
     have = read_choices(path, table)
@@ -80,68 +107,30 @@ def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | 
     todo = [t for t in sorted(table.outcomes) if any(t not in have.get(n, {}) for n in names)]
     if not todo:
         return read_choices(path, table)
-    proto = load_protocol(protocol)
-    if proto.name != table.protocol:
-        raise ValueError(f"the table is of protocol {table.protocol!r}, not {proto.name!r}")
-    trials = {t.index: t for t in trial_list(proto)}
-    own = env is None
-    if own:
-        kwargs = proto.env_kwargs()
-        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
-    u = env.unwrapped
-    try:
-        for t in tqdm(todo, desc=f"offline choices ({', '.join(names)})", unit="trial", disable=not progress):
-            trial = trials[t]
-            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
-            mask = np.zeros_like(obs["candidate_mask"])
-            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
-            for name, sel in selectors.items():
-                if t in have.get(name, {}):
-                    continue
-                o = dict(obs, candidate_mask=mask.copy())
-                sel.reset(trial.seed)
-                t0 = time.perf_counter()
-                choice = int(sel.select(o))
-                entry = data["selectors"].setdefault(name, {"trials": {}, "select_s": {}})
-                entry["trials"][str(t)] = choice
-                entry.setdefault("select_s", {})[str(t)] = round(time.perf_counter() - t0, 3)
-                have.setdefault(name, {})[t] = choice
-            _write(path, data)
-    finally:
-        if own:
-            env.close()
+    for trial, obs in tqdm(table_observations(table, protocol, todo, env), total=len(todo),
+                           desc=f"offline choices ({', '.join(names)})", unit="trial", disable=not progress):
+        t = trial.index
+        for name, sel in selectors.items():
+            if t in have.get(name, {}):
+                continue
+            sel.reset(trial.seed)
+            t0 = time.perf_counter()
+            choice = int(sel.select(dict(obs, candidate_mask=obs["candidate_mask"].copy())))
+            entry = data["selectors"].setdefault(name, {"trials": {}, "select_s": {}})
+            entry["trials"][str(t)] = choice
+            entry.setdefault("select_s", {})[str(t)] = round(time.perf_counter() - t0, 3)
+            have.setdefault(name, {})[t] = choice
+        _write(path, data)
     return read_choices(path, table)
 
 
 def offline_choices(table: LoadedTable, selector, protocol, env=None) -> dict[int, int]:
     """Each table trial's choice by one ``selector`` object (a :class:`~policies.views.base.ViewSelector`, e.g. a
     user's, unregistered), not kept in a file."""
-    import gymnasium as gym
-
-    import activegrasp_env  # noqa: F401
-    from activegrasp_env.ids import env_id_for
-
-    from .protocol import load_protocol, trial_list
-
-    proto = load_protocol(protocol)
-    trials = {t.index: t for t in trial_list(proto)}
-    own = env is None
-    if own:
-        kwargs = proto.env_kwargs()
-        env = gym.make(env_id_for(kwargs.pop("object_set")), disable_env_checker=True, **kwargs)
-    u = env.unwrapped
     out = {}
-    try:
-        for t in sorted(table.outcomes):
-            trial = trials[t]
-            obs, _ = u.reset(seed=trial.seed, options={"scene": trial.scene_file, "target": trial.target})
-            mask = np.zeros_like(obs["candidate_mask"])
-            mask[table.candidates[t]] = obs["candidate_mask"][table.candidates[t]]
-            selector.reset(trial.seed)
-            out[t] = int(selector.select(dict(obs, candidate_mask=mask)))
-    finally:
-        if own:
-            env.close()
+    for trial, obs in table_observations(table, protocol, env=env):
+        selector.reset(trial.seed)
+        out[trial.index] = int(selector.select(obs))
     return out
 
 
