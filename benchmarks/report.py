@@ -4,6 +4,7 @@
     activegrasp bench report results/ --out report/        # where the .md, .csv and .png files go
     activegrasp bench report a/ b/ --leaderboard LEADERBOARD.md
     activegrasp bench report results/paper100 --doc    # the tables into docs/results.md's marked block (RESULTS_DOC)
+    activegrasp bench report results/occluded --table results/tables   # + offline SR and regret on the view table
 
 Per method, the paper's Tab. 1 layout: Success, Drop, Fail, Invalid, SR (with its 95 % Wilson score interval)
 and ECE (15 equal-width bins, over the executed grasps that carry a predicted success probability; Invalid
@@ -14,7 +15,9 @@ protocol: ``<protocol>.md``, ``<protocol>.csv`` (one row per method), ``<protoco
 ``<protocol>_sr.png`` (SR with intervals), ``<protocol>_reliability.png`` (a reliability diagram per method
 with probabilities) and ``<protocol>_times.png`` (mean seconds per trial by stage). ``--leaderboard`` merges
 several result folders into one Markdown table; it refuses runs of different protocols (name or content
-hash) or package versions, and a method present in two folders.
+hash) or package versions, and a method present in two folders. ``--table`` appends, per method, its online SR
+beside its offline SR and regret on the protocol's view-outcome table
+(``benchmarks.view_table_scores.online_offline_markdown``).
 """
 from __future__ import annotations
 
@@ -482,9 +485,13 @@ def splice(path: str | Path, protocol: str, text: str, marks: tuple[str, str] = 
     path.write_text(doc[: i + len(start)] + "\n" + text.rstrip("\n") + "\n" + doc[j:], encoding="utf-8")
 
 
-def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool = True, runs: Sequence[dict] = ()) -> str:
+def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool = True, runs: Sequence[dict] = (),
+                 extra: str = "") -> str:
+    """Write ``<stem>.md`` (the tables, then ``extra`` Markdown, then the sittings), the CSVs and the plots."""
     out_dir.mkdir(parents=True, exist_ok=True)
     md = markdown_report(records)
+    if extra:
+        md = md.rstrip("\n") + "\n\n" + extra
     if runs:
         md = md.rstrip("\n") + "\n\n" + sittings_markdown(runs)
     (out_dir / f"{stem}.md").write_text(md)
@@ -505,6 +512,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--doc", "--readme", dest="readme", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
                     help=f"also put each protocol's tables into this Markdown file (no path: {RESULTS_DOC}), between "
                     "its '<!-- bench-report:PROTOCOL -->' and '<!-- /bench-report:PROTOCOL -->' lines")
+    ap.add_argument("--table", metavar="PATH", default=None,
+                    help="a view-outcome tables folder ('bench table --out', e.g. results/tables) or table file: put "
+                         "each method's offline SR and regret on its protocol's table beside its online SR")
     a = ap.parse_args(argv)
     try:
         if a.leaderboard:
@@ -518,13 +528,23 @@ def main(argv: list[str] | None = None) -> int:
         first = Path(a.results[0])
         out = Path(a.out) if a.out else (first if first.is_dir() else first.parent) / "report"
         for proto, recs in load(a.results).items():
-            md = write_report(recs, out, proto, plots=not a.no_plots, runs=sittings(a.results, proto))
+            extra = ""
+            if a.table:
+                from .view_table_scores import online_offline_markdown, table_for_report
+
+                found = table_for_report(a.table, proto)
+                if found is None:
+                    print(f"activegrasp bench report: {a.table} has no view-outcome table of {proto!r}; its report "
+                          "has no offline column", file=sys.stderr)
+                else:
+                    extra = online_offline_markdown(latest(recs), *found)
+            md = write_report(recs, out, proto, plots=not a.no_plots, runs=sittings(a.results, proto), extra=extra)
             print(md)
             if a.readme:
                 splice(a.readme, proto, md)
                 print(f"updated the {proto} block of {a.readme}")
         print(f"wrote {out}/")
-    except ReportError as e:
+    except (ReportError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp bench report: {e}", file=sys.stderr)
         return 2
     return 0

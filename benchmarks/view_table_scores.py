@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .view_table import LoadedTable, summary_markdown
+from .view_table import TABLE_PREFIX, LoadedTable, load_table, summary_markdown
 
 TABLE_MARK = "<!-- bench-table:{} -->", "<!-- /bench-table:{} -->"
 """Markers around a protocol's generated table figures in a Markdown file (``bench table --doc``)."""
@@ -168,3 +168,61 @@ def table_doc_markdown(table: LoadedTable, choices: dict[str, dict[int, int]]) -
     if choices:
         text += "\n" + scores_markdown(table, choices)
     return text
+
+
+def online_offline_markdown(records: list[dict], table: LoadedTable, choices: dict[str, dict[int, int]]) -> str:
+    """Each benchmark method's online SR beside its selector's offline score on the protocol's view-outcome table
+    (``bench report --table``): on the trials both cover, the online SR, the offline expected SR, the regret to the
+    cross-fitted ceiling and the ceiling. Offline figures need a table of the method's own grasp policy and the
+    selector's choices in the choices file; otherwise the row says which is missing."""
+    from .view_table_stats import offline_score
+
+    table_grasp = table.method.split("+", 1)[1] if "+" in table.method else ""
+    by_method: dict[str, list[dict]] = {}
+    for r in records:
+        if r.get("outcome") != "error" and not str(r.get("selector", "")).startswith(TABLE_PREFIX):
+            by_method.setdefault(r["method"], []).append(r)
+    lines = [f"Online SR beside the offline score on the `{table.protocol}` view-outcome table (`{table.method}`, "
+             f"{len(table.outcomes)} trials; [docs/benchmark.md](docs/benchmark.md#view-outcome-table-bench-table)). "
+             "Offline, the selector chooses among the table's candidates from the same post-initial-view "
+             "observation; online it chooses among all of them, and its SR is one grasp seed per trial:", "",
+             "| method | online trials | online SR | trials in the table | online SR on them | offline SR | regret "
+             "| ceiling (cross-fitted) |", "|---|---|---|---|---|---|---|---|"]
+    for method, recs in by_method.items():
+        sr = float(np.mean([r["outcome"] == "success" for r in recs]))
+        sel, grasp = str(recs[0].get("selector", "")), str(recs[0].get("grasp_policy", ""))
+        mine = {int(r["trial"]): r for r in recs}
+        both = sorted(set(mine) & set(table.outcomes))
+        cells = [method, str(len(recs)), f"{100 * sr:.1f} %", str(len(both))]
+        if both:
+            cells.append(f"{100 * np.mean([mine[t]['outcome'] == 'success' for t in both]):.1f} %")
+        else:
+            cells.append("-")
+        ch = {t: choices.get(sel, {})[t] for t in both if t in choices.get(sel, {})}
+        if grasp != table_grasp:
+            cells += [f"- (table of `{table_grasp}`, not `{grasp}`)", "-", "-"]
+        elif not ch:
+            cells += [f"- (not scored: `bench table --score {sel}`)" if sel else "-", "-", "-"]
+        else:
+            sc = offline_score({t: table.outcomes[t] for t in ch}, {t: table.candidates[t] for t in ch}, ch)
+            note = "" if len(ch) == len(both) else f" ({len(ch)} trials)"
+            cells += [f"{100 * sc.sr:.1f} %{note}", f"{100 * sc.regret:.1f} pts", f"{100 * sc.ceiling_sr:.1f} %"]
+        lines.append("| " + " | ".join(cells) + " |")
+    if not by_method:
+        lines.append("| (no benchmark records) | | | | | | | |")
+    return "\n".join(lines) + "\n"
+
+
+def table_for_report(path: str | Path, protocol: str) -> tuple[LoadedTable, dict[str, dict[int, int]]] | None:
+    """The view-outcome table of ``protocol`` and its offline choices for ``bench report --table PATH``: PATH is a
+    tables folder (``<PATH>/<protocol>.jsonl``) or one table file; None when it holds no table of that protocol."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"--table {path}: no such file or folder (a 'bench table --out' folder or its .jsonl)")
+    file = path / f"{protocol}.jsonl" if path.is_dir() else path
+    if not file.is_file():
+        return None
+    table = load_table(file)
+    if table.protocol != protocol:
+        return None
+    return table, read_choices(choices_path(file), table)

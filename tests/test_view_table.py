@@ -210,3 +210,31 @@ def test_a_killed_table_build_resumes_without_losing_or_repeating_a_trial(tmp_pa
     assert sorted(json.loads(x)["trial"] for x in lines) == [0, 1, 2]
     table = load_table(path, "table:1x2+antipodal")
     assert sorted(table.outcomes) == [0, 1, 2] and all(y.shape == (1, 2) for y in table.outcomes.values())
+
+
+def test_online_sr_beside_the_offline_score():
+    """bench report --table: a method's offline SR is its selector's chosen rows, on the trials both cover; a method
+    of another grasp policy, or whose selector was not scored, says so instead of a number."""
+    from benchmarks.view_table import LoadedTable
+    from benchmarks.view_table_scores import online_offline_markdown, table_for_report
+
+    rng = np.random.default_rng(3)
+    trials = range(6)
+    table = LoadedTable("occ", "table:3x2+ebm-centred", {t: _draw([0.9, 0.5, 0.1], 2, rng) for t in trials},
+                        {t: np.zeros(2) for t in trials}, {t: [4, 40, 90] for t in trials}, [])
+    choices = {"fixed": {t: 40 for t in trials}}
+    recs = [{"method": m, "selector": sel, "grasp_policy": g, "trial": t, "outcome": "success" if t % 2 else "drop"}
+            for m, sel, g in (("fixed+ebm-centred", "fixed", "ebm-centred"), ("fixed+antipodal", "fixed", "antipodal"),
+                              ("other+ebm-centred", "other", "ebm-centred")) for t in range(8)]
+    md = online_offline_markdown(recs, table, choices)
+    rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in md.splitlines() if "+" in line[:30]}
+    want = 100 * np.mean([table.outcomes[t][1].mean() for t in trials])
+    ceiling = 100 * np.mean([vt.crossfit_best(table.outcomes[t]) for t in trials])
+    assert rows["fixed+ebm-centred"][1:5] == ["8", "50.0 %", "6", "50.0 %"]
+    assert rows["fixed+ebm-centred"][5] == f"{want:.1f} %"
+    assert rows["fixed+ebm-centred"][6] == f"{ceiling - want:.1f} pts"
+    assert "table of `ebm-centred`, not `antipodal`" in rows["fixed+antipodal"][5]
+    assert "bench table --score other" in rows["other+ebm-centred"][5]
+    with pytest.raises(FileNotFoundError, match="no such file or folder"):
+        table_for_report("/nonexistent/tables", "occ")
+    assert table_for_report(Path(__file__).parent, "occ") is None  # a folder without occ.jsonl
