@@ -183,3 +183,35 @@ def test_corrupt_agent_is_a_clear_error(tmp_path):
     (tmp_path / "agent.json").write_text("{")
     with pytest.raises(ValueError, match="not valid JSON"):
         RLViewSelector(tmp_path)
+
+
+def test_shipped_agent_runs_with_fewer_view_slots_padded():
+    """oneview / occluded give 1 + 1 view slots; the shipped agent was trained with 2 + 2: its observation is padded
+    with empty slots (and it says so); an observation with more slots than the agent's is an error."""
+    from policies.rl.view_selection import pad_view_slots
+    from policies.views import make_selector
+
+    env = gym.make("ActiveGrasp-Procedural-v0", num_objects=4, num_initial_views=1, view_budget=1)
+    try:
+        obs, _ = env.reset(seed=3)
+        sel = make_selector("rl:rl_main")
+        sel.reset(seed=0)
+        with pytest.warns(RuntimeWarning, match="padding with empty slots"):
+            i = sel.select(obs)
+        assert obs["candidate_mask"][i] == 1 and np.isfinite(sel.last_scores[i])
+        assert sel.last_info["padded_slots"] == sel.num_slots - 2 == 2
+        padded = pad_view_slots(obs, 4)
+        assert padded["rgb"].shape[0] == 4 and not padded["rgb"][2:].any() and not padded["view_valid"][2:].any()
+        assert (padded["rgb"][:2] == obs["rgb"]).all() and padded["candidate_poses"] is obs["candidate_poses"]
+        with pytest.raises(ValueError, match="more than the 1"):
+            pad_view_slots(obs, 1)
+    finally:
+        env.close()
+    env5 = gym.make("ActiveGrasp-Procedural-v0", num_objects=4, num_initial_views=2, view_budget=2)
+    try:
+        obs, _ = env5.reset(seed=3)
+        five = pad_view_slots(obs, 5)
+        with pytest.raises(ValueError, match="5 view slots, but the agent"):
+            make_selector("rl:rl_main").score({**five, "views_left": 1})
+    finally:
+        env5.close()

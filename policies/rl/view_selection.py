@@ -88,6 +88,26 @@ def observation_space(num_candidates: int, num_slots: int, view_budget: int, ima
     )
 
 
+SLOT_KEYS = ("rgb", "depth", "mask", "view_valid", "camera_poses")
+"""The env observation's per-view-slot arrays (first axis: the slot)."""
+
+
+def pad_view_slots(raw: dict, num_slots: int) -> dict:
+    """An env observation with fewer view slots than ``num_slots`` extended by empty slots at the end (all zero,
+    ``view_valid`` 0: what an unused slot holds anyway), e.g. a protocol with 1 initial + 1 chosen view for an
+    agent trained with 2 + 2. The other entries are shared, not copied. ValueError if it has more slots."""
+    have = len(raw["view_valid"])
+    if have > num_slots:
+        raise ValueError(f"the observation has {have} view slots, more than the {num_slots} to pad to")
+    if have == num_slots:
+        return raw
+    out = dict(raw)
+    for k in SLOT_KEYS:
+        a = np.asarray(raw[k])
+        out[k] = np.concatenate([a, np.zeros((num_slots - have, *a.shape[1:]), a.dtype)])
+    return out
+
+
 class ObservationEncoder:
     """Raw env observations -> the wrapper's observations (one episode at a time; views are only appended, so
     each new slot is encoded once). Shared by :class:`ViewSelectionEnv` and the RL view selector

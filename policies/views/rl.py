@@ -10,6 +10,13 @@ in training) and takes the candidate with
 the highest masked policy logit: the agent's deterministic action, restricted to views (the benchmark's
 protocols always spend the whole view budget, as the agent was trained to).
 
+A protocol with fewer view slots than the agent was trained with (``oneview`` and ``occluded``: 1 initial + 1
+chosen view, against the shipped agent's 2 + 2) is run by padding the observation with empty slots at the end
+(:func:`~policies.rl.view_selection.pad_view_slots`; an unused slot is all zero in training too). The agent
+never saw a first decision with one initial view, so such a row measures it out of its training distribution:
+the selector warns once and says so in ``last_info["padded_slots"]``. More slots, a larger view budget or
+another number of candidates than in training are errors.
+
 Example::
 
     import gymnasium as gym, activegrasp_env
@@ -118,10 +125,14 @@ class RLViewSelector(ViewSelector):
         self._torch = torch
         self.encoder = ObservationEncoder(self.num_slots, cfg.image_size, meta["channels"], tuple(meta["depth_range"]))
         self._started = False
+        self._warned = False
+        self.last_info: dict = {}
+        """``padded_slots``: empty view slots added to the last observation (0 on the protocols it was trained on)."""
 
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self._started = False
+        self.last_info = {}
 
     def score(self, observation: dict) -> np.ndarray:
         """The policy's logits of the K candidate views (the grasp action is masked out)."""
@@ -133,6 +144,22 @@ class RLViewSelector(ViewSelector):
         if views_left > self.config.view_budget:
             raise ValueError(f"{views_left} views left, but the agent {self.path} was trained with a view budget of "
                              f"{self.config.view_budget}: run it on a protocol with that budget")
+        slots = len(observation["view_valid"])
+        if slots > self.num_slots:
+            raise ValueError(f"the observation has {slots} view slots, but the agent {self.path} was trained with "
+                             f"{self.num_slots} (initial views + view budget): run it on a protocol with at most that many")
+        if slots < self.num_slots:
+            from ..rl.view_selection import pad_view_slots
+
+            if not self._warned:
+                import warnings
+
+                warnings.warn(f"RL agent {self.path}: the observation has {slots} view slots, the agent was trained "
+                              f"with {self.num_slots}; padding with empty slots (out of its training distribution)",
+                              RuntimeWarning, stacklevel=2)
+                self._warned = True
+            observation = pad_view_slots(observation, self.num_slots)
+        self.last_info["padded_slots"] = self.num_slots - slots
         if not self._started:
             self.encoder.reset(observation["candidate_centre"])
             self._started = True
