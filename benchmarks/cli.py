@@ -9,6 +9,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp bench world|env|map|views|sampler|rl|energy|reach   # speed and reachability scripts
     activegrasp scenes                        # regenerate the fixed benchmark scene files
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
+    activegrasp data mine --data D --out D2 --policy ebm-centred        # + the grasps a policy would execute
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
     activegrasp train export --run RUN --out assets/models/ebm.pt         # ship a trained model
     activegrasp train rl --env ActiveGrasp-Procedural-v0 --steps N --out RUN  # an RL view-selection agent
@@ -32,11 +33,15 @@ COMMANDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "verify": ("activegrasp_env.assets", ("verify",), "check a local copy of the object files"),
     "demo": ("benchmarks.demo", (), "run a few env episodes and write the view sheet"),
     "scenes": ("benchmarks.make_scenes", (), "regenerate the fixed benchmark scene files"),
-    "data": ("activegrasp_env.grasp_data.generate", (), "labelled grasp datasets: data generate|info"),
 }
 """subcommand -> (module, arguments put before the user's, help)."""
 
-GROUPS: dict[str, dict[str, tuple[str, str]]] = {
+GROUPS: dict[str, dict[str, tuple]] = {
+    "data": {
+        "generate": ("activegrasp_env.grasp_data.generate", "make or complete a labelled grasp dataset", ("generate",)),
+        "info": ("activegrasp_env.grasp_data.generate", "summarise a grasp dataset", ("info",)),
+        "mine": ("benchmarks.mine_grasps", "on-policy hard negatives: label the grasps a policy would execute"),
+    },
     "bench": {
         "world": ("benchmarks.speed.world", "speed of the simulated world"),
         "env": ("benchmarks.speed.env", "speed of the Gymnasium env (reset, view step, episode)"),
@@ -60,7 +65,7 @@ GROUPS: dict[str, dict[str, tuple[str, str]]] = {
         "procedural-list": ("activegrasp_env.objects.procedural_list", "regenerate the procedural object list"),
     },
 }
-"""subcommand -> {sub-subcommand -> (module, help)}."""
+"""subcommand -> {sub-subcommand -> (module, help[, arguments put before the user's])}."""
 
 MOVED: dict[tuple[str, str], str] = {
     ("bench", "grasps"): "experiments.grasp_compare",
@@ -93,7 +98,7 @@ def parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     lines = [f"  {name:<10} {help_}" for name, (_, _, help_) in COMMANDS.items()]
     for group, subs in GROUPS.items():
-        lines += [f"  {group + ' ' + sub:<24} {help_}" for sub, (_, help_) in subs.items()]
+        lines += [f"  {group + ' ' + sub:<24} {entry[1]}" for sub, entry in subs.items()]
     ap.epilog = "commands:\n" + "\n".join(lines)
     ap.add_argument("command", help="one of: " + ", ".join([*COMMANDS, *GROUPS]))
     ap.add_argument("args", nargs=argparse.REMAINDER, help="arguments of the command (see activegrasp COMMAND --help)")
@@ -114,15 +119,16 @@ def main(argv: list[str] | None = None) -> int:
         subs = GROUPS[cmd]
         if not rest or rest[0] in ("-h", "--help"):
             print(f"usage: activegrasp {cmd} {{{','.join(subs)}}} [ARGS...]")
-            for sub, (_, help_) in subs.items():
-                print(f"  {sub:<16} {help_}")
+            for sub, entry in subs.items():
+                print(f"  {sub:<16} {entry[1]}")
             return 0 if rest else 2
         if (cmd, rest[0]) in MOVED:
             return _run_moved(MOVED[cmd, rest[0]], f"activegrasp {cmd} {rest[0]}", rest[1:])
         if rest[0] not in subs:
             print(f"activegrasp {cmd}: unknown {rest[0]!r}{did_you_mean(rest[0], subs)}; choose from {list(subs)}", file=sys.stderr)
             return 2
-        return _run(subs[rest[0]][0], rest[1:])
+        entry = subs[rest[0]]
+        return _run(entry[0], [*(entry[2] if len(entry) > 2 else ()), *rest[1:]])
     print(f"activegrasp: unknown command {cmd!r}{did_you_mean(cmd, [*COMMANDS, *GROUPS])}; choose from {[*COMMANDS, *GROUPS]}",
           file=sys.stderr)
     return 2

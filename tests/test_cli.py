@@ -31,7 +31,7 @@ def test_unknown_commands_suggest_the_close_one(capsys):
 def test_every_command_module_has_a_main():
     import importlib
 
-    modules = [m for m, _, _ in cli.COMMANDS.values()] + [m for subs in cli.GROUPS.values() for m, _ in subs.values()]
+    modules = [m for m, _, _ in cli.COMMANDS.values()] + [m for subs in cli.GROUPS.values() for m, *_ in subs.values()]
     for m in modules:
         assert callable(importlib.import_module(m).main), m
 

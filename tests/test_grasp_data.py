@@ -276,3 +276,48 @@ def test_model_inputs_match_the_maps_points(ycb_dir):
         data, gmap = rows[i], rows[i + 1]
         assert data[3] < 0.004 and gmap[3] < 0.01, (data, gmap)
         assert abs(data[4] - gmap[4]) < 0.25, (data, gmap)
+
+
+# -- on-policy hard negatives (activegrasp data mine) ---------------------------------------------------------------
+@pytest.mark.slow
+def test_mining_adds_the_policys_labelled_grasps_and_resumes(tmp_path, reference):
+    """A round over the 2-scene reference: every scene keeps its own rows bit for bit and gains the policy's first
+    rows with source on_policy and a label; the Dataset reads it; a rerun skips finished shards and a rerun with
+    other settings is refused."""
+    from activegrasp_env.grasp_data.mining import MINED_SOURCE
+    from activegrasp_env.grasp_data.scene_record import SOURCES
+    from activegrasp_env.grasp_data.shards import read_shard
+    from benchmarks.mine_grasps import main as mine_main
+    from policies.grasping.dataset import GraspDataset
+
+    ref, m_ref = reference
+    out = tmp_path / "r1"
+    args = ["--data", str(ref), "--out", str(out), "--policy", "ebm-centred", "--per-scene", "3", "--no-progress"]
+    assert mine_main(args) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert m["mining"][-1]["policy"] == "ebm-centred" and m["mining"][-1]["per_scene"] == 3
+    assert m["sources"][SOURCES.index(MINED_SOURCE)] == MINED_SOURCE and m["totals"]["scenes"] == 2
+    code = SOURCES.index(MINED_SOURCE)
+    mined = 0
+    for name in m_ref["shards"]:
+        a, b = read_shard(ref / name), read_shard(out / name)
+        for key in ("scene_index", "scene_json", "points", "view_poses", "sdf"):
+            assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), key
+        for i in range(len(a["scene_index"])):
+            own = slice(int(a["grasp_offsets"][i]), int(a["grasp_offsets"][i + 1]))
+            lo, hi = int(b["grasp_offsets"][i]), int(b["grasp_offsets"][i + 1])
+            n_own = own.stop - own.start
+            assert np.array_equal(b["grasps"][lo:lo + n_own], a["grasps"][own])
+            assert np.array_equal(b["success"][lo:lo + n_own], a["success"][own])
+            new = slice(lo + n_own, hi)
+            assert 0 < hi - lo - n_own <= 3 and (b["source"][new] == code).all()
+            assert (b["success"][new] == (b["outcome"][new] == 0)).all()
+            mined += hi - lo - n_own
+    assert m["totals"]["mined"] == mined
+    ds = GraspDataset(out, "all")
+    assert len(ds) == 2 and sum(int((ds[i]["source"] == code).sum()) for i in range(2)) == mined
+    before = (out / sorted(m_ref["shards"])[0]).stat().st_mtime_ns
+    assert mine_main(args) == 0  # resume: nothing left to do
+    assert (out / sorted(m_ref["shards"])[0]).stat().st_mtime_ns == before
+    assert mine_main([*args[:-2], "4", "--no-progress"]) == 2  # other settings: refused
+    assert mine_main(["--data", str(ref), "--out", str(ref), "--no-progress"]) == 2  # never into the input

@@ -22,8 +22,9 @@ from .labelling import REASONS, LabelConfig, Labeller
 if TYPE_CHECKING:
     from ..world_api import RecordingWorld
 
-SOURCES = ("antipodal", "hard_negative", "easy_negative")
-"""Where a candidate came from (the ``source`` code of each grasp)."""
+SOURCES = ("antipodal", "hard_negative", "easy_negative", "on_policy")
+"""Where a candidate came from (the ``source`` code of each grasp). ``on_policy``: a grasp a trained policy ranked
+first, labelled by ``activegrasp data mine`` (:mod:`.mining`); ``data generate`` never makes one."""
 MAX_VIEWS = 4
 
 
