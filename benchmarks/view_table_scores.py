@@ -47,9 +47,28 @@ def read_choices(path: str | Path, table: LoadedTable) -> dict[str, dict[int, in
 
 
 def _write(path: Path, data: dict) -> None:
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
     os.replace(tmp, path)
+
+
+def _merge(path: Path, header: dict, updates: dict[str, dict[str, tuple[int, float]]]) -> None:
+    """Add ``updates`` (selector -> {trial: (choice, seconds)}) to the choices file under an exclusive lock,
+    re-reading it first: several scorers (e.g. a slow selector in one process, the fast ones in another) may
+    write the same file without losing each other's choices."""
+    import fcntl
+
+    with open(path.with_name(path.name + ".lock"), "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        data = json.loads(path.read_text(encoding="utf-8")) if path.exists() else dict(header, selectors={})
+        if header["bits_key"] not in str(data.get("bits_key")).split("+"):
+            data["bits_key"] = f"{data.get('bits_key')}+{header['bits_key']}"  # choices made on more than one host
+        for name, trials in updates.items():
+            entry = data["selectors"].setdefault(name, {"trials": {}, "select_s": {}})
+            for t, (choice, seconds) in trials.items():
+                entry["trials"][t] = choice
+                entry.setdefault("select_s", {})[t] = seconds
+        _write(path, data)
 
 
 def table_observations(table: LoadedTable, protocol, trials: list[int] | None = None, env=None):
@@ -96,13 +115,7 @@ def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | 
 
     path = Path(path)
     have = read_choices(path, table)
-    facts_key = host_facts().get("bits_key")
-    if path.exists():
-        data = json.loads(path.read_text(encoding="utf-8"))
-        if facts_key not in str(data.get("bits_key")).split("+"):
-            data["bits_key"] = f"{data.get('bits_key')}+{facts_key}"  # choices made on more than one host
-    else:
-        data = {"protocol": table.protocol, "table": table.method, "bits_key": facts_key, "selectors": {}}
+    header = {"protocol": table.protocol, "table": table.method, "bits_key": host_facts().get("bits_key")}
     selectors = {n: make_selector(n) for n in names}  # an unknown name fails before any work
     todo = [t for t in sorted(table.outcomes) if any(t not in have.get(n, {}) for n in names)]
     if not todo:
@@ -110,17 +123,16 @@ def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | 
     for trial, obs in tqdm(table_observations(table, protocol, todo, env), total=len(todo),
                            desc=f"offline choices ({', '.join(names)})", unit="trial", disable=not progress):
         t = trial.index
+        updates = {}
         for name, sel in selectors.items():
             if t in have.get(name, {}):
                 continue
             sel.reset(trial.seed)
             t0 = time.perf_counter()
             choice = int(sel.select(dict(obs, candidate_mask=obs["candidate_mask"].copy())))
-            entry = data["selectors"].setdefault(name, {"trials": {}, "select_s": {}})
-            entry["trials"][str(t)] = choice
-            entry.setdefault("select_s", {})[str(t)] = round(time.perf_counter() - t0, 3)
+            updates[name] = {str(t): (choice, round(time.perf_counter() - t0, 3))}
             have.setdefault(name, {})[t] = choice
-        _write(path, data)
+        _merge(path, header, updates)
     return read_choices(path, table)
 
 

@@ -238,3 +238,21 @@ def test_online_sr_beside_the_offline_score():
     with pytest.raises(FileNotFoundError, match="no such file or folder"):
         table_for_report("/nonexistent/tables", "occ")
     assert table_for_report(Path(__file__).parent, "occ") is None  # a folder without occ.jsonl
+
+
+def test_two_scorers_writing_one_choices_file_keep_each_others_choices(tmp_path):
+    """The choices file is merged under a lock after every trial: a scorer of a slow selector and one of the fast
+    ones may run at once (each re-reads the file before writing)."""
+    import json
+
+    from benchmarks.view_table_scores import _merge
+
+    path = tmp_path / "p.choices.json"
+    header = {"protocol": "p", "table": "table:6x2+x", "bits_key": "hostA"}
+    _merge(path, header, {"activegrasp": {"0": (3, 30.0)}})
+    _merge(path, header, {"random": {"0": (1, 0.0), "1": (5, 0.0)}})  # the other scorer, started before
+    _merge(path, dict(header, bits_key="hostB"), {"activegrasp": {"1": (2, 31.0)}})
+    data = json.loads(path.read_text())
+    assert data["selectors"]["activegrasp"]["trials"] == {"0": 3, "1": 2}
+    assert data["selectors"]["random"]["trials"] == {"0": 1, "1": 5}
+    assert data["bits_key"] == "hostA+hostB" and not list(tmp_path.glob("*.tmp"))
