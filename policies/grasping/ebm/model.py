@@ -31,6 +31,9 @@ class GraspEnergyModel(nn.Module):
         self.calibration_temperature: float | None = None
         """If set, the temperature of the *reported* probabilities (:meth:`calibrated_log_probs`), fitted on
         executed grasps (``experiments/calibrate_ebm/calibrate_ebm.py``); the energy (sampling) keeps ``temperature``."""
+        self.output_calibrator = None
+        """If set, a :class:`~policies.grasping.ebm.calibrators.Calibrator` (checkpoint ``meta["calibrator"]``) that
+        the policy applies to the reported p_S after ranking (the ranking, and so the executed grasp, is unchanged)."""
 
     @property
     def temperature(self) -> torch.Tensor:

@@ -64,6 +64,13 @@ def load_model(path: str | os.PathLike = DEFAULT_CHECKPOINT) -> GraspEnergyModel
         if not (isinstance(cal, (int, float)) and cal > 0):
             raise ValueError(f"{path}: calibration_temperature must be a positive number, got {cal!r}")
         model.calibration_temperature = float(cal)
+    if meta.get("calibrator") is not None:
+        from .calibrators import Calibrator
+
+        try:
+            model.output_calibrator = Calibrator.from_dict(meta["calibrator"])
+        except (ValueError, TypeError) as e:
+            raise ValueError(f"{path}: meta['calibrator'] is not a calibrator ({e})") from None
     return model.eval()
 
 
@@ -177,6 +184,8 @@ class EBMGraspPolicy(GraspPolicy):
             out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
             out[: len(order)] = rows[order].double().numpy()
             prob[: len(order)] = p[order].double().numpy()
+            if self.model.output_calibrator is not None:  # after ranking: the order stays the model's
+                prob[: len(order)] = self.model.output_calibrator(prob[: len(order)])
             self.last_timings = {"encode_s": t1 - t0, "langevin_s": t2 - t1, "rank_s": time.perf_counter() - t2}
             return out, prob
         finally:
