@@ -292,10 +292,10 @@ def test_mining_adds_the_policys_labelled_grasps_and_resumes(tmp_path, reference
 
     ref, m_ref = reference
     out = tmp_path / "r1"
-    args = ["--data", str(ref), "--out", str(out), "--policy", "ebm-centred", "--per-scene", "3", "--no-progress"]
+    args = ["--data", str(ref), "--out", str(out), "--policy", "antipodal", "--per-scene", "3", "--no-progress"]
     assert mine_main(args) == 0
     m = json.loads((out / "manifest.json").read_text())
-    assert m["mining"][-1]["policy"] == "ebm-centred" and m["mining"][-1]["per_scene"] == 3
+    assert m["mining"][-1]["policy"] == "antipodal" and m["mining"][-1]["per_scene"] == 3
     assert m["sources"][SOURCES.index(MINED_SOURCE)] == MINED_SOURCE and m["totals"]["scenes"] == 2
     code = SOURCES.index(MINED_SOURCE)
     mined = 0
