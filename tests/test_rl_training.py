@@ -205,13 +205,7 @@ def test_shipped_agent_runs_with_fewer_view_slots_padded():
         assert (padded["rgb"][:2] == obs["rgb"]).all() and padded["candidate_poses"] is obs["candidate_poses"]
         with pytest.raises(ValueError, match="more than the 1"):
             pad_view_slots(obs, 1)
+        with pytest.raises(ValueError, match="5 view slots, but the agent"):
+            make_selector("rl:rl_main").score(pad_view_slots(obs, 5))
     finally:
         env.close()
-    env5 = gym.make("ActiveGrasp-Procedural-v0", num_objects=4, num_initial_views=2, view_budget=2)
-    try:
-        obs, _ = env5.reset(seed=3)
-        five = pad_view_slots(obs, 5)
-        with pytest.raises(ValueError, match="5 view slots, but the agent"):
-            make_selector("rl:rl_main").score({**five, "views_left": 1})
-    finally:
-        env5.close()
