@@ -1,6 +1,7 @@
 """The antipodal grasp policy: synthetic point clouds (geometry, ranking, determinism, errors) and the real simulator."""
 from __future__ import annotations
 
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -203,21 +204,33 @@ def test_ycb_single_objects_are_grasped(ycb_world):
     assert sum(o == Outcome.SUCCESS.value for o, _, _ in results.values()) >= 3, results
 
 
-def _clutter_rate(world, seeds):
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _clutter_rate(world, seeds, scene_dir: str | None = None):
+    """Outcomes of the antipodal policy on the scenes of ``seeds``: generated, or loaded from the shipped files
+    ``<scene_dir>/<seed:04d>.json`` (the benchmark's fixed scenes; loading takes 1 s where generating a YCB scene
+    takes about 20)."""
+    from activegrasp_env.scene import Scene
+
     pol = AntipodalGraspPolicy()
     outcomes = []
     for s in seeds:
-        world.reset(s)
+        if scene_dir is None:
+            world.reset(s)
+        else:
+            world.load_scene(Scene.load(ROOT / scene_dir / f"{s:04d}.json"))
         outcomes.append(world.execute_grasps(pol(render_views(world), max_grasps=16, seed=s)).outcome)
     return outcomes
 
 
 @pytest.mark.slow
 def test_ycb_clutter_success_rate(ycb_world):
-    outcomes = _clutter_rate(ycb_world, range(8))
+    outcomes = _clutter_rate(ycb_world, range(8), scene_dir="assets/scenes/ycb")
     rate = np.mean([o is Outcome.SUCCESS for o in outcomes])
     print(f"YCB clutter: {rate:.0%} success over {len(outcomes)} scenes: {[o.value for o in outcomes]}")
-    # measured 5 of 8; with a per-scene success of 0.6, two or more of 8 fail to happen 0.6 % of the time
+    # measured 5 of 8 on the shipped scenes 0000-0007 (and on the same seeds generated afresh); at a per-scene
+    # success of 0.6, fewer than 2 of 8 happen 0.9 % of the time
     assert rate >= 0.25, [o.value for o in outcomes]
 
 
@@ -227,10 +240,11 @@ def test_procedural_clutter_success_rate():
 
     w = World()
     try:
-        outcomes = _clutter_rate(w, range(6))
+        outcomes = _clutter_rate(w, range(6), scene_dir="assets/scenes/procedural")
     finally:
         w.close()
     rate = np.mean([o is Outcome.SUCCESS for o in outcomes])
     print(f"procedural clutter: {rate:.0%} success over {len(outcomes)} scenes: {[o.value for o in outcomes]}")
-    # measured 5 of 8; with a per-scene success of 0.6, two or more of 8 fail to happen 0.6 % of the time
+    # measured 6 of 6 on the shipped scenes 0000-0005; at a per-scene success of 0.8, fewer than 2 of 6 happen
+    # 0.2 % of the time
     assert rate >= 0.25, [o.value for o in outcomes]
