@@ -26,6 +26,18 @@ Where the grasps come from (``--env``, ``--setting``, ``--seed``):
     python -m experiments.calibrate_ebm --model assets/models/ebm_uncalibrated.pt --trials 60 --out assets/models/ebm.pt
     python -m experiments.calibrate_ebm --model assets/models/ebm_uncalibrated.pt --env ActiveGrasp-YCB-v0 \
         --setting mixed --seed 7000 --trials 120 --jsonl experiments/calibrate_ebm/results/ycb_trials.jsonl --out assets/models/ebm_ycbcal.pt
+
+Issue 32, item 4 (calibration where it is used): the benchmark's own pipeline on training objects, i.e. centring
+(``--centring``) and 2 random views after the initial ones (``--views 2``), and a post-hoc calibrator of the
+reported p_S (``--calibrator platt`` or ``isotonic``, :mod:`policies.grasping.ebm.calibrators`) written into
+``meta["calibrator"]``, with its 5-fold cross-validated ECE beside the other kinds':
+
+    python -m experiments.calibrate_ebm --model assets/models/ebm.pt --object-set training --centring --views 2 \
+        --calibrator platt --seed 9000 --trials 300 --jsonl experiments/calibrate_ebm/results/training_v2.jsonl \
+        --out /tmp/ebm_platt.pt
+
+(On the procedural objects alone the pipeline succeeded on 12 of 12 first trials: too easy to calibrate for
+YCB clutter; ``training`` adds the primitives.)
 """
 from __future__ import annotations
 
@@ -66,9 +78,24 @@ def main(argv: list[str] | None = None) -> int:
                     help="run no trial: fit on every executed grasp of the --jsonl files (e.g. shards run side by side)")
     ap.add_argument("--apply-to", default=None, help="write T_cal onto this model file's weights and energy (default: --model)")
     ap.add_argument("--out", required=True, help="the calibrated model file to write")
+    ap.add_argument("--object-set", default=None, choices=("procedural", "primitives", "training"),
+                    help="the env's object set instead of its own (training = procedural + primitives, the grasp "
+                         "data's objects; never YCB here)")
+    ap.add_argument("--centring", action="store_true", help="the policy centres its grasps (ebm-centred's pipeline)")
+    ap.add_argument("--views", type=int, default=0,
+                    help="random views taken after the 2 initial ones, as the benchmark's random rows (default 0)")
+    ap.add_argument("--calibrator", choices=("temperature", *CALIBRATORS), default="temperature",
+                    help="temperature: refit T_cal (meta calibration_temperature); platt / isotonic: a post-hoc map of "
+                         "the reported p_S (meta calibrator, policies/grasping/ebm/calibrators.py), T_cal kept")
     a = ap.parse_args(argv)
+    if a.views < 0:
+        raise SystemExit(f"--views must be >= 0, got {a.views}")
     torch.set_num_threads(a.threads)
-    policy = EBMGraspPolicy(a.model)
+    policy = EBMGraspPolicy(a.model, centring=a.centring or None)
+    pipeline = {"centring": bool(a.centring), "views": int(a.views)}
+    if a.object_set:
+        pipeline["object_set"] = a.object_set
+    env_kwargs = {"object_set": a.object_set} if a.object_set else {}
     model = policy.model
     path = Path(a.jsonl[0])
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -81,13 +108,22 @@ def main(argv: list[str] | None = None) -> int:
         for r in read_jsonl(f):  # a torn last line is left out
             if r.get("env", a.env) != a.env:
                 raise SystemExit(f"{f}: seed {r['seed']} was run in {r['env']}, this calibration is in {a.env}")
+            got = {"centring": r.get("centring", False), "views": r.get("views", 0),
+                   **({"object_set": r["object_set"]} if "object_set" in r else {})}
+            if got != pipeline:
+                raise SystemExit(f"{f}: seed {r['seed']} was run with {got}, this calibration with {pipeline}")
             done[r["seed"]] = r
     ycb = "YCB" in a.env
     if a.setting != "clutter" and not ycb:
         raise SystemExit(f"--setting {a.setting} needs the YCB env (--env ActiveGrasp-YCB-v0); {a.env} has only its seeded scenes")
-    envs = {} if a.fit_only else {"clutter": gym.make(a.env, view_budget=0)}
+    if a.object_set and ycb:
+        raise SystemExit("--object-set is for the procedural env: the YCB env's objects are the benchmark's")
+    envs = {} if a.fit_only else {"clutter": gym.make(a.env, view_budget=a.views, **env_kwargs)}
     if a.setting != "clutter" and not a.fit_only:
-        envs["isolated"] = gym.make(a.env, view_budget=0, num_objects=1)
+        envs["isolated"] = gym.make(a.env, view_budget=a.views, num_objects=1, **env_kwargs)
+    from policies.views.random import RandomViewSelector
+
+    chooser = RandomViewSelector()
     t0 = time.perf_counter()
     try:
         with path.open("a") as fh:
@@ -97,12 +133,15 @@ def main(argv: list[str] | None = None) -> int:
                     continue
                 env = envs[setting]
                 obs, info = env.reset(seed=s, options=options)
+                chooser.reset(s)
+                while int(obs["views_left"]) > 0 and np.asarray(obs["candidate_mask"]).any():
+                    obs, *_ = env.step((0, int(chooser.select(obs))))
                 views = views_from_observation(obs)
                 rows, p = policy.predict(views, env.unwrapped.max_grasps, seed=s)
                 _, _, _, _, end = env.step((1, rows))
                 k = end["executed_index"]
                 rec = {"seed": s, "env": a.env, "setting": setting, "target": info["target_name"], "outcome": end["outcome"],
-                       "executed_index": k, "logits": None}
+                       "executed_index": k, "logits": None, **pipeline}
                 if k >= 0:
                     with torch.no_grad():
                         pts = torch.as_tensor(np.asarray(model_points(views), np.float32))[None]
@@ -119,7 +158,9 @@ def main(argv: list[str] | None = None) -> int:
     seeds = sorted(done) if a.fit_only else [s for s in range(a.seed, a.seed + a.trials) if s in done]
     used = [done[s] for s in seeds if done[s]["logits"] is not None]
     if len(used) < 10:
-        raise SystemExit(f"only {len(used)} executed grasps: too few to fit a temperature")
+        raise SystemExit(f"only {len(used)} executed grasps: too few to fit a calibration")
+    if a.calibrator != "temperature":
+        return write_posthoc(a, used, seeds, t0)
     logits = torch.tensor([r["logits"] for r in used], dtype=torch.float64)
     y = np.array([r["outcome"] == "success" for r in used])
     # the temperature the sampled grasps were ranked and reported at: the model's calibration one if it has one
@@ -153,6 +194,33 @@ def main(argv: list[str] | None = None) -> int:
 
 
 SETTINGS = ("clutter", "isolated", "mixed")
+CALIBRATORS = ("platt", "isotonic")
+
+
+def write_posthoc(a, used: list[dict], seeds: list[int], t0: float) -> int:
+    """Fit a post-hoc calibrator of the reported p_S on the executed grasps and write it into the model's meta."""
+    from policies.grasping.ebm.calibrators import cross_validated, fit
+    from policies.grasping.ebm.checkpoint import read_checkpoint, save_checkpoint
+    from policies.grasping.ebm.policy import load_model
+
+    p = np.array([r["p_success"] for r in used], dtype=np.float64)
+    y = np.array([r["outcome"] == "success" for r in used], dtype=np.float64)
+    cal = fit(a.calibrator, p, y)
+    cv = cross_validated(p, y, folds=5, seed=0)
+    base = a.apply_to or a.model
+    state = read_checkpoint(base)
+    meta = dict(state.get("meta") or {})
+    meta["calibrator"] = cal.to_dict()
+    meta["calibrator_source"] = (f"{a.calibrator} fitted on the reported p_S of {len(used)} top-ranked grasps executed by "
+                                 f"the arm in {a.env}{' with object set ' + a.object_set if a.object_set else ''} ({len(seeds)} trials, seeds {_ranges(seeds)}; centring "
+                                 f"{'on' if a.centring else 'off'}, {a.views} random views after the initial ones; "
+                                 f"success rate {y.mean():.2f}); experiments/calibrate_ebm/calibrate_ebm.py")
+    save_checkpoint(a.out, load_model(base), state["network_config"], state["step"], meta=meta)
+    print(f"{len(used)} executed grasps of {len(seeds)} trials, success rate {y.mean():.2f}, mean p_S {p.mean():.2f}; "
+          f"{a.calibrator} fitted; 5-fold cross-validated ECE as is {cv['none']['ece']:.3f}, platt {cv['platt']['ece']:.3f}, "
+          f"isotonic {cv['isotonic']['ece']:.3f} (NLL {cv['none']['nll']:.3f} / {cv['platt']['nll']:.3f} / "
+          f"{cv['isotonic']['nll']:.3f}); wrote {a.out} ({time.perf_counter() - t0:.0f} s)")
+    return 0
 
 
 def _ranges(seeds: list[int]) -> str:
