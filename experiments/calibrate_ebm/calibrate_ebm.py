@@ -158,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     seeds = sorted(done) if a.fit_only else [s for s in range(a.seed, a.seed + a.trials) if s in done]
     used = [done[s] for s in seeds if done[s]["logits"] is not None]
     if len(used) < 10:
-        raise SystemExit(f"only {len(used)} executed grasps: too few to fit a calibration")
+        what = "a temperature" if a.calibrator == "temperature" else f"a {a.calibrator} calibrator"
+        raise SystemExit(f"only {len(used)} executed grasps: too few to fit {what}")
     if a.calibrator != "temperature":
         return write_posthoc(a, used, seeds, t0)
     logits = torch.tensor([r["logits"] for r in used], dtype=torch.float64)
