@@ -193,6 +193,7 @@ def summary_markdown(table: LoadedTable) -> str:
             ("no extra view: SR", f"{100 * s.no_view_sr:.1f} %"),
             ("one random table view: SR", f"{100 * s.random_view_sr:.1f} %"),
             ("ceiling (best view, cross-fitted): SR", f"{100 * s.ceiling_sr:.1f} %"),
+            ("best fixed view position for every trial (cross-fitted): SR", f"{100 * s.fixed_position_sr:.1f} %"),
             ("naive ceiling (max of noisy rates, biased up)", f"{100 * s.naive_ceiling_sr:.1f} %"),
             ("floor (worst view, cross-fitted): SR", f"{100 * s.floor_sr:.1f} %"),
             ("headroom: ceiling - no view", f"{100 * s.headroom:+.1f} pts"),

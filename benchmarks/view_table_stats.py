@@ -51,6 +51,30 @@ def crossfit_best(outcomes) -> float:
     return 0.5 * (est[0] + est[1])
 
 
+def crossfit_best_position(tables: Sequence) -> tuple[float, int]:
+    """(cross-fitted SR, trials used) of the best *fixed* table position: the same row (the i-th of each trial's
+    spread candidates, which the env orders from the top of the view cap down) for every trial, chosen on half
+    of the seeds over all trials and scored on the other half, both ways. A population-level choice rests on
+    every trial's grasps, so it is far less noisy than the per-trial choice of :func:`crossfit_best`; it is
+    another lower bound on the ceiling (a per-trial best view is at least as good as any fixed one). Only the
+    trials with the most common number of candidates are used (NaN, 0 if fewer than 2)."""
+    ys = [_check(y) for y in tables]
+    if not ys:
+        return float("nan"), 0
+    shapes = [y.shape for y in ys]
+    common = max(set(shapes), key=shapes.count)
+    Y = np.stack([y for y in ys if y.shape == common])
+    if len(Y) < 2:
+        return float("nan"), len(Y)
+    a, b = _halves(common[1])
+    est = []
+    for choose, score in ((a, b), (b, a)):
+        m = Y[:, :, choose].mean(axis=(0, 2))
+        best = np.flatnonzero(m == m.max())
+        est.append(float(Y[:, best][:, :, score].mean()))
+    return 0.5 * (est[0] + est[1]), len(Y)
+
+
 def crossfit_worst(outcomes) -> float:
     """The cross-fitted success rate of the worst candidate of one trial (the floor; as :func:`crossfit_best`)."""
     return 1.0 - crossfit_best(1.0 - _check(outcomes))
@@ -97,6 +121,8 @@ class TableSummary:
     """Mean over trials of the between-candidate variance of P(success | view)."""
     seed_spread: float
     """Mean over trials of the within-candidate (grasp-seed) variance."""
+    fixed_position_sr: float = float("nan")
+    """Cross-fitted SR of the best fixed table position (:func:`crossfit_best_position`)."""
 
     @property
     def headroom(self) -> float:
@@ -121,6 +147,7 @@ def summarize(tables: Mapping[int, np.ndarray], no_view: Mapping[int, np.ndarray
         floor_sr=mean([crossfit_worst(y) for y in ys]),
         view_spread=mean([between_candidate_variance(y) for y in ys]),
         seed_spread=mean([seed_variance(y) for y in ys]),
+        fixed_position_sr=crossfit_best_position(ys)[0],
     )
 
 

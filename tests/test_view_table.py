@@ -256,3 +256,25 @@ def test_two_scorers_writing_one_choices_file_keep_each_others_choices(tmp_path)
     assert data["selectors"]["activegrasp"]["trials"] == {"0": 3, "1": 2}
     assert data["selectors"]["random"]["trials"] == {"0": 1, "1": 5}
     assert data["bits_key"] == "hostA+hostB" and not list(tmp_path.glob("*.tmp"))
+
+
+def test_best_fixed_position_is_cross_fitted_on_a_synthetic_table():
+    """A fixed table position chosen on half of the seeds over all trials and scored on the other half: unbiased
+    when every position is alike (the naive best position is not), and it finds the better position when there is
+    one. Margins: 300 trials x 2 seeds, means over 200 synthetic tables (standard error about 0.002)."""
+    import numpy as np
+
+    from benchmarks.view_table_stats import crossfit_best_position
+
+    rng = np.random.default_rng(5)
+    alike, better, naive = [], [], []
+    for _ in range(200):
+        ys = [(rng.random((4, 2)) < 0.3).astype(float) for _ in range(300)]
+        alike.append(crossfit_best_position(ys)[0])
+        naive.append(np.stack(ys).mean(axis=(0, 2)).max())
+        p = np.array([0.45, 0.3, 0.3, 0.3])[:, None]
+        better.append(crossfit_best_position([(rng.random((4, 2)) < p).astype(float) for _ in range(300)])[0])
+    assert abs(np.mean(alike) - 0.3) < 0.006 and np.mean(naive) - 0.3 > 0.01
+    assert abs(np.mean(better) - 0.45) < 0.006
+    ys = [np.ones((4, 2)), np.ones((4, 2)), np.ones((3, 2))]  # the odd-sized trial is left out
+    assert crossfit_best_position(ys) == (1.0, 2)
