@@ -386,3 +386,23 @@ def test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy():
     info = _run_episode(sel, seed=1, grasp_policy=policy)
     assert info["views_taken"] == 4
     _run_episode(make_selector("breyer"), seed=1, grasp_policy=policy)
+
+
+def test_activegrasp_takes_a_view_when_the_target_is_unseen(ycb_dir):
+    """occluded's scene 0011 hides the large marker (object 3) from the one initial view: the map has no target
+    Gaussian to grasp, so there is no gain to compute. The selector scores every view 0, takes the first
+    available one and says why, instead of raising (which lost the trial)."""
+    from policies.views import make_selector
+
+    root = Path(__file__).resolve().parents[1]
+    env = gym.make("ActiveGrasp-YCB-v0", num_initial_views=1, view_budget=1)
+    try:
+        obs, info = env.reset(seed=0, options={"scene": str(root / "assets/scenes/ycb/0011.json"), "target": 3})
+        assert info["target_name"] == "large_marker" and not np.asarray(obs["mask"][0]).any()
+        sel = make_selector("activegrasp")
+        sel.reset(seed=0)
+        i = sel.select(obs)
+        assert obs["candidate_mask"][i] == 1 and i == int(np.flatnonzero(obs["candidate_mask"])[0])
+        assert sel.last_info == {"target_unseen": True}
+    finally:
+        env.close()

@@ -34,6 +34,7 @@ import numpy as np
 import torch
 
 from ..perception.gaussian_map.config import MapConfig
+from ..perception.gaussian_map.points import has_foreground
 from .base import available
 from .episode_map import MapSelector, intrinsics_from_observation
 from .grasp_information import GainConfig, activegrasp_scores
@@ -88,8 +89,12 @@ class ActiveGraspSelector(MapSelector):
         self.update(observation)
         t1 = time.perf_counter()
         scores = np.full(mask.shape, np.nan)
-        if len(self.mapper.map) == 0 or not self.mapper.taken_views:
+        empty = len(self.mapper.map) == 0 or not self.mapper.taken_views
+        if empty or not has_foreground(self.mapper.map, self.config.gain.points):
+            # nothing to grasp in the map (the target unseen so far): no gain to compute, every view scores 0 and
+            # the first available candidate (the view from highest above) is taken
             scores[mask] = 0.0
+            self.last_info = {} if empty else {"target_unseen": True}
             self.last_timings = {"map_update": t1 - t0, "grasp_sampling": 0.0, "grad_eta": 0.0, "fisher": 0.0, "gain": 0.0}
             return scores
         old = torch.get_num_threads()

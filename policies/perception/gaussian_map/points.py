@@ -60,6 +60,13 @@ def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes:
     return order
 
 
+def has_foreground(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> bool:
+    """Whether the map holds a Gaussian :func:`grasp_points` counts as the target's (else it raises)."""
+    with torch.no_grad():
+        solid = torch.sigmoid(gmap.opacity_logits.detach()) > cfg.min_opacity
+        return bool((solid & (torch.sigmoid(gmap.semantic_logits.detach()) > cfg.semantic_threshold)).any())
+
+
 def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> GraspPoints:
     """Foreground (largest DBSCAN cluster of target Gaussians) and nearby background points, FPS to ``num_points``."""
     from sklearn.cluster import DBSCAN  # local import: keeps `import policies.perception.gaussian_map` light
