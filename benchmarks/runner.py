@@ -340,6 +340,12 @@ def main(argv: list[str] | None = None) -> int:
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # The trials finished before Ctrl-C are in the results file and the sitting is logged (run's finally);
+        # the ones in flight run again next time.
+        print(f"\nactivegrasp bench run: interrupted; the finished trials are kept in {a.out or 'results/'}, and the "
+              "same command resumes", file=sys.stderr)
+        return 130
     rate = f", {summary.trials_per_hour:.0f} trials/hour" if summary.ran else ""
     print(f"{summary.path}: ran {summary.ran} trials in {summary.wall_s:.1f} s wall ({summary.backend}, "
           f"{summary.workers} worker(s){rate}); {summary.skipped} were already done"

@@ -521,6 +521,21 @@ def test_an_interrupted_sitting_is_logged(tmp_path, monkeypatch):
     assert "(interrupted)" in rp.sittings_markdown([line])
 
 
+def test_ctrl_c_on_the_command_line_says_how_to_resume(tmp_path, monkeypatch, capsys):
+    """The CLI turns Ctrl-C into a message and exit 130, not a traceback; the finished trial is kept."""
+    from benchmarks.runner import main
+
+    proto = _protocol_file(tmp_path, "ctrlc", [7, 8])
+    trials = trial_list(load_protocol(proto))
+    monkeypatch.setenv("ACTIVEGRASP_TEST_RAISE_SEED", str(trials[1].seed))
+    out = tmp_path / "res"
+    code = main(["--protocol", str(proto), "--methods", f"{__name__}:InterruptingSelector+antipodal", "--out", str(out),
+                 "--workers", "0", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 130 and "interrupted" in err and "same command resumes" in err and str(out) in err
+    assert len((out / "ctrlc.jsonl").read_text().splitlines()) == 1
+
+
 @pytest.mark.slow
 def test_one_and_two_workers_give_identical_records(quick_run, tmp_path):
     two = run("quick", ["random+antipodal"], tmp_path, workers=2, progress=False)

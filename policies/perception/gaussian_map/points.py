@@ -32,7 +32,7 @@ class GraspPoints:
     centre: torch.Tensor
     """(3,) centre (mean) of the kept foreground cluster (detached)."""
     messages: list[str] = field(default_factory=list)
-    """Human-readable notes about every fallback taken (also issued as warnings)."""
+    """Human-readable notes about every fallback taken, with their figures (the warning names their kinds only)."""
     coverage: float = 1.0
     """Fraction of the foreground Gaussians (target probability and opacity above the thresholds) that lie in
     the selected cluster."""
@@ -50,12 +50,13 @@ def farthest_point_sampling(points: torch.Tensor, k: int) -> torch.Tensor:
     return torch.as_tensor(point_sets.farthest_point_sampling(points.detach().double().numpy(), k), dtype=torch.long)
 
 
-def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes: list[str]) -> torch.Tensor:
+def _fps_exact(idx: torch.Tensor, means: torch.Tensor, k: int, what: str, notes: list[tuple[str, str]]) -> torch.Tensor:
     """``k`` indices by FPS; with fewer than ``k`` distinct Gaussians, all of them in FPS order, repeated cyclically
     (so every Gaussian appears floor(k/n) or ceil(k/n) times and the extra copies are spread over the set)."""
     order = idx[farthest_point_sampling(means[idx], k)]
     if len(order) < k:
-        notes.append(f"only {len(order)} {what} Gaussians (< {k}); the FPS order is repeated cyclically to fill {k} points")
+        notes.append((f"{what} FPS order repeated cyclically",
+                      f"only {len(order)} {what} Gaussians (< {k}); the FPS order is repeated cyclically to fill {k} points"))
         order = order[torch.arange(k) % len(order)]
     return order
 
@@ -71,7 +72,7 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
     """Foreground (largest DBSCAN cluster of target Gaussians) and nearby background points, FPS to ``num_points``."""
     from sklearn.cluster import DBSCAN  # local import: keeps `import policies.perception.gaussian_map` light
 
-    notes: list[str] = []
+    notes: list[tuple[str, str]] = []  # (kind, message with its figures)
     with torch.no_grad():
         sp = torch.sigmoid(gmap.semantic_logits.detach())
         op = torch.sigmoid(gmap.opacity_logits.detach())
@@ -102,17 +103,17 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
             else:
                 what = f"it found no cluster among {len(fg)} foreground Gaussians"
             nxt = min_samples // 2
-            notes.append(
+            notes.append(("DBSCAN relaxed",
                 f"DBSCAN(eps={eps:.4f}, min_samples={min_samples}): {what} (map too sparse for these "
                 f"settings); retrying with min_samples={nxt}" if nxt >= 3 else
-                f"DBSCAN(eps={eps:.4f}, min_samples={min_samples}): {what}; giving up relaxing"
-            )
+                f"DBSCAN(eps={eps:.4f}, min_samples={min_samples}): {what}; giving up relaxing"))
             min_samples = nxt
         if keep is None and best is not None:
             keep = best
-            notes.append(f"keeping the largest DBSCAN cluster found ({len(best)} of {len(fg)} foreground Gaussians)")
+            notes.append(("DBSCAN: the largest cluster kept",
+                          f"keeping the largest DBSCAN cluster found ({len(best)} of {len(fg)} foreground Gaussians)"))
         if keep is None:
-            notes.append(f"no DBSCAN cluster at all; using all {len(fg)} foreground Gaussians")
+            notes.append(("DBSCAN: no cluster", f"no DBSCAN cluster at all; using all {len(fg)} foreground Gaussians"))
             keep = np.arange(len(fg))
         fg = fg[torch.as_tensor(keep, dtype=torch.long)]
         centre = mu[fg].mean(0)
@@ -121,26 +122,28 @@ def grasp_points(gmap: GaussianMap, cfg: PointsConfig = PointsConfig()) -> Grasp
         bg = bg_all[d <= cfg.background_radius]
         if len(bg) == 0 and len(bg_all) > 0:
             near = torch.argsort(d, stable=True)[: cfg.num_points]
-            notes.append(
+            notes.append(("no background nearby",
                 f"no background Gaussian within {cfg.background_radius} m of the target centre; "
-                f"using the {len(near)} nearest ones instead"
-            )
+                f"using the {len(near)} nearest ones instead"))
             bg = bg_all[near]
         fg_idx = _fps_exact(fg, mu, cfg.num_points, "foreground", notes)
         if len(bg) > 0:
             bg_idx = _fps_exact(bg, mu, cfg.num_points, "background", notes)
         else:
-            notes.append("the map has no background Gaussians; the background set is empty")
+            notes.append(("no background", "the map has no background Gaussians; the background set is empty"))
             bg_idx = torch.zeros(0, dtype=torch.long)
-    for n in notes:
-        warnings.warn(n, stacklevel=2)
+    if notes:
+        # One warning per call, its text the kinds only: Python shows each text once per place, so a benchmark's
+        # log gets one line per kind, not one per decision; the figures are in GraspPoints.messages.
+        kinds = "; ".join(dict.fromkeys(k for k, _ in notes))
+        warnings.warn(f"grasp_points on a sparse map: {kinds} (GraspPoints.messages has the figures)", stacklevel=2)
     return GraspPoints(
         foreground=gmap.means.index_select(0, fg_idx),
         background=gmap.means.index_select(0, bg_idx),
         foreground_index=fg_idx,
         background_index=bg_idx,
         centre=centre,
-        messages=notes,
+        messages=[m for _, m in notes],
         coverage=len(fg) / n_fg,
         eps=float(eps),
         unique_foreground=int(torch.unique(fg_idx).numel()),
