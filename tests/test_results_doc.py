@@ -9,7 +9,7 @@ from pathlib import Path
 from benchmarks import report as rp
 
 ROOT = Path(__file__).resolve().parents[1]
-PROTOCOLS = ("paper100", "paper400")  # the committed result folders under results/
+PROTOCOLS = ("paper100", "paper400", "occluded")  # the committed result folders under results/
 
 
 def test_doc_without_a_path_targets_the_results_page(tmp_path, monkeypatch):
@@ -30,9 +30,10 @@ def test_the_committed_result_blocks_are_up_to_date(tmp_path):
     copy = tmp_path / "results.md"
     shutil.copy(ROOT / rp.RESULTS_DOC, copy)
     folders = [str(ROOT / "results" / p) for p in PROTOCOLS]
-    assert rp.main([*folders, "--out", str(tmp_path / "out"), "--no-plots", "--doc", str(copy)]) == 0
+    tables = str(ROOT / "results" / "tables")  # occluded's block has the online-beside-offline table
+    assert rp.main([*folders, "--out", str(tmp_path / "out"), "--no-plots", "--doc", str(copy), "--table", tables]) == 0
     assert copy.read_text() == committed, (f"{rp.RESULTS_DOC} is out of date: rerun `activegrasp bench report "
-                                           "results/paper100 results/paper400 --doc`")
+                                           f"{' '.join('results/' + p for p in PROTOCOLS)} --table results/tables --doc`")
 
 
 def test_the_readme_headline_quotes_the_generated_rows():
