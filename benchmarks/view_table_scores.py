@@ -227,13 +227,14 @@ def online_offline_markdown(records: list[dict], table: LoadedTable, choices: di
 
 def table_for_report(path: str | Path, protocol: str) -> tuple[LoadedTable, dict[str, dict[int, int]]] | None:
     """The view-outcome table of ``protocol`` and its offline choices for ``bench report --table PATH``: PATH is a
-    tables folder (``<PATH>/<protocol>.jsonl``) or one table file; None when it holds no table of that protocol."""
+    tables folder (``<PATH>/<protocol>.jsonl``) or one table file; None when it holds no table of that protocol (an
+    empty file too: a table build stopped before its first trial)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"--table {path}: no such file or folder (a 'bench table --out' folder or its .jsonl)")
     file = path / f"{protocol}.jsonl" if path.is_dir() else path
-    if not file.is_file():
-        return None
+    if not file.is_file() or not file.read_text().strip():
+        return None  # no table, or one whose first sitting stopped before its first trial
     table = load_table(file)
     if table.protocol != protocol:
         return None

@@ -212,7 +212,7 @@ def test_a_killed_table_build_resumes_without_losing_or_repeating_a_trial(tmp_pa
     assert sorted(table.outcomes) == [0, 1, 2] and all(y.shape == (1, 2) for y in table.outcomes.values())
 
 
-def test_online_sr_beside_the_offline_score():
+def test_online_sr_beside_the_offline_score(tmp_path):
     """bench report --table: a method's offline SR is its selector's chosen rows, on the trials both cover; a method
     of another grasp policy, or whose selector was not scored, says so instead of a number."""
     from benchmarks.view_table import LoadedTable
@@ -238,6 +238,8 @@ def test_online_sr_beside_the_offline_score():
     with pytest.raises(FileNotFoundError, match="no such file or folder"):
         table_for_report("/nonexistent/tables", "occ")
     assert table_for_report(Path(__file__).parent, "occ") is None  # a folder without occ.jsonl
+    (tmp_path / "occ.jsonl").write_text("")  # a table build stopped before its first trial: no offline column
+    assert table_for_report(tmp_path, "occ") is None
 
 
 def test_two_scorers_writing_one_choices_file_keep_each_others_choices(tmp_path):
