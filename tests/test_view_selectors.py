@@ -7,7 +7,8 @@ import pytest
 
 import activegrasp_env  # noqa: F401  (registers the env ids)
 
-from policies.views import NoCandidateError, RandomViewSelector, ViewSelector
+from policies.views import NoCandidateError, RandomViewSelector, ViewSelector, make_selector
+from policies.views.top import TopViewSelector
 
 
 def _obs(mask) -> dict:
@@ -55,5 +56,42 @@ def test_random_selector_drives_the_real_env():
             assert info.get("view_taken"), info
             assert not terminated
         assert obs["views_taken"] == 4
+    finally:
+        env.close()
+
+
+def _poses_at_heights(z) -> np.ndarray:
+    poses = np.tile(np.eye(4), (len(z), 1, 1))
+    poses[:, 2, 3] = z
+    return poses
+
+
+def test_top_picks_the_highest_available_candidate_and_ignores_masked_ones():
+    z = np.array([0.30, 0.90, 0.55, 0.70, 0.90])
+    sel = make_selector("top")
+    assert isinstance(sel, TopViewSelector)
+    obs = {"candidate_mask": np.ones(5, np.int8), "candidate_poses": _poses_at_heights(z)}
+    assert sel.select(obs) == 1  # the tie at 0.90 goes to the lowest index
+    obs["candidate_mask"] = np.array([1, 0, 1, 1, 0], np.int8)
+    assert sel.select(obs) == 3  # the highest one left
+    assert np.isnan(sel.last_scores[1]) and sel.last_scores[3] == pytest.approx(0.70)
+    obs["candidate_poses"] = _poses_at_heights(z + np.array([0, 0, 0, 1e-9, 0]))  # below 1 um: still a tie rule
+    assert sel.select(obs) == 3
+
+
+def test_top_selector_takes_the_highest_reachable_views_in_the_real_env():
+    env = gym.make("ActiveGrasp-Procedural-v0", num_objects=3, view_budget=2)
+    try:
+        obs, _ = env.reset(seed=0)
+        sel = make_selector("top")
+        sel.reset(seed=0)
+        while obs["views_left"] > 0 and obs["candidate_mask"].any():
+            mask = obs["candidate_mask"].astype(bool)
+            heights = obs["candidate_poses"][:, 2, 3]
+            i = sel.select(obs)
+            assert mask[i] and heights[i] >= heights[mask].max() - 1e-6
+            obs, _, terminated, _, info = env.step((0, i))
+            assert info.get("view_taken"), info
+            assert not terminated
     finally:
         env.close()

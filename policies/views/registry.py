@@ -8,6 +8,8 @@ name                  class                                               module
 ``random``            :class:`~policies.views.random.RandomViewSelector`  ``policies.views.random``
 ``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
+``top``               :class:`~policies.views.top.TopViewSelector` (the   ``policies.views.top``
+                      highest available view; a scene-blind baseline)
 ``activegrasp``       ``ActiveGraspSelector`` (the authors' run form,     ``policies.views.activegrasp``
                       unbiased grad_eta^2)
 ``activegrasp-eq9``   ``ActiveGraspEq9Selector`` (the printed Eq. 9)      ``policies.views.activegrasp``
@@ -45,6 +47,7 @@ SELECTORS: Registry[ViewSelector] = Registry(
         "random": Entry("policies.views.random:RandomViewSelector"),
         "fisherrf": Entry("policies.views.fisherrf:FisherRFSelector"),
         "breyer": Entry("policies.views.breyer:BreyerSelector"),
+        "top": Entry("policies.views.top:TopViewSelector"),
         "activegrasp": Entry("policies.views.activegrasp:ActiveGraspSelector"),
         "activegrasp-means": Entry("policies.views.activegrasp:ActiveGraspMeansSelector"),
         "activegrasp-eq9": Entry("policies.views.activegrasp:ActiveGraspEq9Selector"),
