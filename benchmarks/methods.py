@@ -1,7 +1,7 @@
 """Benchmark methods: ``"<view selector>+<grasp policy>"`` strings, e.g. ``random+antipodal`` or ``fisherrf+ebm``.
 
-The selector part is a name of :mod:`policies.views.registry` (``random``, ``fisherrf``, ``breyer``,
-``activegrasp``), a trained RL agent ``rl:<run dir>`` (``activegrasp train rl``), an alias below, or a class
+The selector part is a name of :mod:`policies.views.registry` (``random``, ``top``, ``fisherrf``,
+``breyer``, ``activegrasp``), a trained RL agent ``rl:<run dir>`` (``activegrasp train rl``), an alias below, or a class
 by import path ``package.module:Class``; the grasp part is a
 name of :mod:`policies.grasping.registry` (``antipodal``, ``ebm``, ``ebm-uncalibrated``, ``ebm-ycbcal``, ``ebm-centred``) or an
 import path.

@@ -156,7 +156,9 @@ def main(argv: list[str] | None = None) -> int:
         ap.error(f"--shard must be K/N with 0 <= K < N, got {a.shard!r}")
 
     import gymnasium as gym
+    import torch
 
+    torch.set_num_threads(1)  # as the runner's workers (benchmarks/trial_worker.py): the same grasps as its records
     import activegrasp_env  # noqa: F401  (registers the envs)
     from activegrasp_env.config import GraspConfig
     from activegrasp_env.ids import env_id_for
