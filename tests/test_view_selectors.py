@@ -60,26 +60,30 @@ def test_random_selector_drives_the_real_env():
         env.close()
 
 
-def _poses_at_heights(z) -> np.ndarray:
-    poses = np.tile(np.eye(4), (len(z), 1, 1))
-    poses[:, 2, 3] = z
+def _poses_at(offsets) -> np.ndarray:
+    poses = np.tile(np.eye(4), (len(offsets), 1, 1))
+    poses[:, :3, 3] = np.asarray(offsets, dtype=np.float64) + np.array([0.5, 0.0, 0.1])
     return poses
 
 
-def test_top_picks_the_highest_available_candidate_and_ignores_masked_ones():
-    z = np.array([0.30, 0.90, 0.55, 0.70, 0.90])
+def test_top_picks_the_steepest_available_view_not_the_highest_camera():
+    # elevations: 30 deg far away (the highest camera), 80 deg, 45 deg, 80 deg (a tie), 10 deg
+    def at(el_deg, r):
+        e = np.radians(el_deg)
+        return [r * np.cos(e), 0.0, r * np.sin(e)]
+
+    offsets = [at(30, 1.0), at(80, 0.3), at(45, 0.5), at(80, 0.45), at(10, 0.4)]
     sel = make_selector("top")
     assert isinstance(sel, TopViewSelector)
-    obs = {"candidate_mask": np.ones(5, np.int8), "candidate_poses": _poses_at_heights(z)}
-    assert sel.select(obs) == 1  # the tie at 0.90 goes to the lowest index
-    obs["candidate_mask"] = np.array([1, 0, 1, 1, 0], np.int8)
-    assert sel.select(obs) == 3  # the highest one left
-    assert np.isnan(sel.last_scores[1]) and sel.last_scores[3] == pytest.approx(0.70)
-    obs["candidate_poses"] = _poses_at_heights(z + np.array([0, 0, 0, 1e-9, 0]))  # below 1 um: still a tie rule
-    assert sel.select(obs) == 3
+    obs = {"candidate_mask": np.ones(5, np.int8), "candidate_poses": _poses_at(offsets),
+           "candidate_centre": np.array([0.5, 0.0, 0.1])}
+    assert sel.select(obs) == 1  # not 0, the highest camera; the tie at 80 deg goes to the lowest index
+    obs["candidate_mask"] = np.array([1, 0, 1, 0, 1], np.int8)
+    assert sel.select(obs) == 2  # the steepest one left
+    assert np.isnan(sel.last_scores[1]) and sel.last_scores[2] == pytest.approx(np.sin(np.radians(45)), abs=1e-6)
 
 
-def test_top_selector_takes_the_highest_reachable_views_in_the_real_env():
+def test_top_selector_takes_the_steepest_reachable_views_in_the_real_env():
     env = gym.make("ActiveGrasp-Procedural-v0", num_objects=3, view_budget=2)
     try:
         obs, _ = env.reset(seed=0)
@@ -87,9 +91,10 @@ def test_top_selector_takes_the_highest_reachable_views_in_the_real_env():
         sel.reset(seed=0)
         while obs["views_left"] > 0 and obs["candidate_mask"].any():
             mask = obs["candidate_mask"].astype(bool)
-            heights = obs["candidate_poses"][:, 2, 3]
+            d = obs["candidate_poses"][:, :3, 3] - obs["candidate_centre"]
+            elevation = d[:, 2] / np.linalg.norm(d, axis=1)
             i = sel.select(obs)
-            assert mask[i] and heights[i] >= heights[mask].max() - 1e-6
+            assert mask[i] and elevation[i] >= elevation[mask].max() - 1e-6
             obs, _, terminated, _, info = env.step((0, i))
             assert info.get("view_taken"), info
             assert not terminated

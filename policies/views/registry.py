@@ -9,7 +9,7 @@ name                  class                                               module
 ``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
 ``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
 ``top``               :class:`~policies.views.top.TopViewSelector` (the   ``policies.views.top``
-                      highest available view; a scene-blind baseline)
+                      view most from above; a scene-blind baseline)
 ``activegrasp``       ``ActiveGraspSelector`` (the authors' run form,     ``policies.views.activegrasp``
                       unbiased grad_eta^2)
 ``activegrasp-eq9``   ``ActiveGraspEq9Selector`` (the printed Eq. 9)      ``policies.views.activegrasp``

@@ -1,4 +1,4 @@
-"""The view-from-above baseline: the highest available candidate, whatever the scene shows.
+"""The view-from-above baseline: the available candidate looking most steeply down, whatever the scene shows.
 
 On ``occluded`` the view-outcome table's best fixed position is the view from above (40 % against 24 % for the
 lowest; ``experiments/view_position``), and the two selectors that lead online (``rl:rl_main``, ``fisherrf``)
@@ -13,14 +13,18 @@ from .base import ViewSelector, available
 
 
 class TopViewSelector(ViewSelector):
-    """Picks the available candidate whose camera is highest above the table (largest world z); ties (equal
-    heights to the micrometre) go to the lowest index. Deterministic: no seed, no state."""
+    """Picks the available candidate of highest elevation above the candidates' centre (the sine of the angle
+    between the horizontal and the line from the centre to the camera; the env draws each candidate's distance
+    at random, so this is not the same as the highest camera). Ties (equal to 1e-6) go to the lowest index.
+    Deterministic: no seed, no state."""
 
     name = "top"
 
     def score(self, observation: dict) -> np.ndarray:
-        """The candidates' camera heights in metres (NaN where masked), rounded to 1 um so that floating-point
-        noise in the planned poses cannot reorder candidates that sit at the same height."""
+        """Each candidate's elevation sine in [-1, 1] (NaN where masked), rounded to 1e-6 so that floating-point
+        noise in the planned poses cannot reorder candidates at the same elevation."""
         mask = available(observation)
-        heights = np.round(np.asarray(observation["candidate_poses"], dtype=np.float64)[:, 2, 3], 6)
-        return np.where(mask, heights, np.nan)
+        offsets = np.asarray(observation["candidate_poses"], dtype=np.float64)[:, :3, 3] - \
+            np.asarray(observation["candidate_centre"], dtype=np.float64)
+        elevation = offsets[:, 2] / np.maximum(np.linalg.norm(offsets, axis=1), 1e-12)
+        return np.where(mask, np.round(elevation, 6), np.nan)
