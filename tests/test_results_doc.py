@@ -46,7 +46,7 @@ def test_the_readme_headline_quotes_the_generated_rows():
         assert row in results, f"README row not in {rp.RESULTS_DOC}: {row}"
 
 
-TABLES = ("oneview", "occluded")  # the committed view-outcome tables under results/tables/
+TABLES = ("paper100", "oneview", "occluded")  # the committed view-outcome tables under results/tables/
 
 
 def test_the_committed_table_blocks_are_up_to_date():

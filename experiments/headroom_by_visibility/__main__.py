@@ -25,7 +25,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--table", default=str(ROOT / "results/tables/oneview.jsonl"))
     ap.add_argument("--visibility", default=str(ROOT / "assets/scenes/ycb/visibility.json"))
+    ap.add_argument("--edges", type=float, nargs="+", default=None, metavar="F",
+                    help="band edges of the visible fraction, e.g. 0 0.3 0.5 0.7 0.85 1 (default 0 0.8 0.97 1)")
     a = ap.parse_args(argv)
+    bands = BANDS if a.edges is None else tuple(zip(a.edges[:-1], [*a.edges[1:-1], a.edges[-1] + 0.01]))
     vis = json.loads(Path(a.visibility).read_text())["scenes"]
     tab = load_table(a.table)
     rows = []
@@ -37,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{tab.protocol} `{tab.method}`, {len(x)} trials\n")
     print("| target's visible fraction | trials | no view | random view | ceiling (cross-fitted) | naive ceiling |")
     print("|---|---|---|---|---|---|")
-    for lo, hi in BANDS:
+    for lo, hi in bands:
         m = (x[:, 0] >= lo) & (x[:, 0] < hi)
         if m.any():
             print(f"| {lo:.2f} - {min(hi, 1.0):.2f} | {m.sum()} | {x[m, 1].mean():.2f} | {x[m, 2].mean():.2f} | "
