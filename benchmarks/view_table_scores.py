@@ -211,8 +211,11 @@ def online_offline_markdown(records: list[dict], table: LoadedTable, choices: di
         else:
             cells.append("-")
         ch = {t: choices.get(sel, {})[t] for t in both if t in choices.get(sel, {})}
+        extra = _extra_views(method)
         if grasp != table_grasp:
             cells += [f"- (table of `{table_grasp}`, not `{grasp}`)", "-", "-"]
+        elif extra:
+            cells += [f"- ({extra} more views than the protocol; the table scores one)", "-", "-"]
         elif not ch:
             cells += [f"- (not scored: `bench table --score {sel}`)" if sel else "-", "-", "-"]
         else:
@@ -223,6 +226,15 @@ def online_offline_markdown(records: list[dict], table: LoadedTable, choices: di
     if not by_method:
         lines.append("| (no benchmark records) | | | | | | | |")
     return "\n".join(lines) + "\n"
+
+
+def _extra_views(method: str) -> int:
+    """Views a benchmark method takes beyond the protocol's (``random10``: 8), from its name alone; 0 for a name
+    that does not parse or import here (a method recorded elsewhere or by an older version is still shown)."""
+    from .methods import SELECTOR_ALIASES
+
+    selector = method.split("+", 1)[0].strip()
+    return int(SELECTOR_ALIASES[selector][1]) if selector in SELECTOR_ALIASES else 0
 
 
 def table_for_report(path: str | Path, protocol: str) -> tuple[LoadedTable, dict[str, dict[int, int]]] | None:

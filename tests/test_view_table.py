@@ -225,7 +225,8 @@ def test_online_sr_beside_the_offline_score(tmp_path):
     choices = {"fixed": {t: 40 for t in trials}}
     recs = [{"method": m, "selector": sel, "grasp_policy": g, "trial": t, "outcome": "success" if t % 2 else "drop"}
             for m, sel, g in (("fixed+ebm-centred", "fixed", "ebm-centred"), ("fixed+antipodal", "fixed", "antipodal"),
-                              ("other+ebm-centred", "other", "ebm-centred")) for t in range(8)]
+                              ("other+ebm-centred", "other", "ebm-centred"),
+                              ("random10+ebm-centred", "fixed", "ebm-centred")) for t in range(8)]
     md = online_offline_markdown(recs, table, choices)
     rows = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in md.splitlines() if "+" in line[:30]}
     want = 100 * np.mean([table.outcomes[t][1].mean() for t in trials])
@@ -235,6 +236,7 @@ def test_online_sr_beside_the_offline_score(tmp_path):
     assert rows["fixed+ebm-centred"][6] == f"{ceiling - want:.1f} pts"
     assert "table of `ebm-centred`, not `antipodal`" in rows["fixed+antipodal"][5]
     assert "bench table --score other" in rows["other+ebm-centred"][5]
+    assert "8 more views than the protocol" in rows["random10+ebm-centred"][5]  # never scored as one view
     with pytest.raises(FileNotFoundError, match="no such file or folder"):
         table_for_report("/nonexistent/tables", "occ")
     assert table_for_report(Path(__file__).parent, "occ") is None  # a folder without occ.jsonl
