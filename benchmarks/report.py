@@ -501,12 +501,25 @@ def write_report(records: Sequence[dict], out_dir: Path, stem: str, plots: bool 
     return md
 
 
+def default_report_dir(paths: list[str], protocol: str) -> Path:
+    """Where a protocol's report goes without ``--out``: ``report/`` in the results folder that holds
+    ``<protocol>.jsonl`` (or beside that file), else in the first folder given."""
+    for p in map(Path, paths):
+        if p.is_dir() and (p / f"{protocol}.jsonl").is_file():
+            return p / "report"
+        if p.is_file() and p.stem == protocol:
+            return p.parent / "report"
+    first = Path(paths[0])
+    return (first if first.is_dir() else first.parent) / "report"
+
+
 def main(argv: list[str] | None = None) -> int:
     """``activegrasp bench report``."""
     ap = argparse.ArgumentParser(prog="activegrasp bench report", description=__doc__.splitlines()[0],
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results", nargs="+", help="results folders (or .jsonl files)")
-    ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: <first results folder>/report)")
+    ap.add_argument("--out", default=None, help="folder of the .md/.csv/.png files (default: the report/ folder beside "
+                                                 "each protocol's records, e.g. results/occluded/report)")
     ap.add_argument("--leaderboard", default=None, help="merge the folders into this Markdown leaderboard file")
     ap.add_argument("--no-plots", action="store_true")
     ap.add_argument("--doc", "--readme", dest="readme", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
@@ -525,9 +538,10 @@ def main(argv: list[str] | None = None) -> int:
             print(text)
             print(f"wrote {a.leaderboard}")
             return 0
-        first = Path(a.results[0])
-        out = Path(a.out) if a.out else (first if first.is_dir() else first.parent) / "report"
+        outs = []
         for proto, recs in load(a.results).items():
+            out = Path(a.out) if a.out else default_report_dir(a.results, proto)
+            outs.append(out)
             extra = ""
             if a.table:
                 from .view_table_scores import online_offline_markdown, table_for_report
@@ -543,7 +557,8 @@ def main(argv: list[str] | None = None) -> int:
             if a.readme:
                 splice(a.readme, proto, md)
                 print(f"updated the {proto} block of {a.readme}")
-        print(f"wrote {out}/")
+        for out in dict.fromkeys(outs):
+            print(f"wrote {out}/")
     except (ReportError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp bench report: {e}", file=sys.stderr)
         return 2

@@ -715,3 +715,14 @@ def test_a_local_ray_instance_runs_its_workers_at_niceness_0(monkeypatch):
     with _local_worker_niceness("0"):  # the user's setting wins
         assert os.environ["RAY_worker_niceness"] == "5"
     assert os.environ["RAY_worker_niceness"] == "5"
+
+
+def test_report_of_several_folders_writes_each_protocols_report_beside_its_records(tmp_path):
+    """Without --out, each protocol's files go to the report/ folder of the results folder that holds it, not all
+    into the first folder's."""
+    a = _folder(tmp_path, "a", [r for r in HAND if r["method"] == "A"])
+    b = _folder(tmp_path, "b", [dict(r, protocol="other") for r in HAND if r["method"] == "B"])
+    assert rp.main([str(a), str(b), "--no-plots"]) == 0
+    proto = HAND[0]["protocol"]
+    assert (a / "report" / f"{proto}.md").is_file() and (b / "report" / "other.md").is_file()
+    assert not (a / "report" / "other.md").exists() and not (b / "report" / f"{proto}.md").exists()
