@@ -110,6 +110,6 @@ def test_ebm_policy_option_moves_grasps_and_scores_the_moved_ones():
     full = torch.cat([order[~bad[order]], order[bad[order]]])
     assert 0 < int(bad.sum()) < 300
     for k in (1, 16, 100, 299):
-        assert torch.equal(centred._demote(order, T, moved, wid, pts_can, k, chunk=7)[:k], full[:k])
+        assert torch.equal(centred._demote(order, T, moved, wid, pts_can, k, chunk=7)[0][:k], full[:k])
     with pytest.raises(TypeError, match="centring must be a CentringConfig"):
         EBMGraspPolicy(model, sampler, centring="yes")

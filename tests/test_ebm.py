@@ -442,3 +442,31 @@ def test_the_ebm_policy_leaves_out_grasps_outside_the_action_bounds():
     kept = ~np.isnan(out[:, 0])
     assert 0 < kept.sum() < 64, kept.sum()  # some were left out, the rest are ranked
     assert np.all((out[kept] >= GRASP_LOW) & (out[kept] <= GRASP_HIGH)) and np.isnan(p[~kept]).all()
+
+
+def test_a_run_started_from_a_model_begins_at_its_weights_and_records_it(tmp_path):
+    from policies.grasping.ebm.export import export
+    from policies.grasping.ebm.training import TrainConfig, main, train
+
+    data = _tiny_dataset(tmp_path)
+    cfg = TrainConfig(network=SMALL_NET, scenes_per_step=2, grasps_per_scene=4, sdf_points=16, checkpoint_every=1, log_every=1)
+    train(data, tmp_path / "first", cfg, steps=2, progress=False)
+    export(tmp_path / "first", tmp_path / "first.pt", "trained")
+    # 0 steps from the model: the same weights; its file and compute are recorded
+    zero = torch.load(train(data, tmp_path / "warm0", cfg, steps=0, progress=False, init=tmp_path / "first.pt"), weights_only=True)
+    first = torch.load(tmp_path / "first.pt", weights_only=True)
+    for k in first["model"]:
+        assert torch.equal(zero["model"][k], first["model"][k]), k
+    assert zero["step"] == 0 and zero["meta"]["init"]["step"] == 2 and zero["meta"]["init"]["train_wall_s"] > 0
+    assert len(zero["meta"]["init"]["sha256"]) == 64
+    # trained on from there, then resumed without --init: still recorded
+    train(data, tmp_path / "warm", cfg, steps=1, progress=False, init=tmp_path / "first.pt")
+    resumed = torch.load(train(data, tmp_path / "warm", cfg, steps=2, progress=False), weights_only=True)
+    assert resumed["step"] == 2 and resumed["meta"]["init"]["path"] == str(tmp_path / "first.pt")
+    with pytest.raises(ValueError, match="did not start from"):
+        train(data, tmp_path / "first", cfg, steps=3, progress=False, init=tmp_path / "first.pt")
+    big = TrainConfig(network=NetworkConfig(channels=8, hidden=16), scenes_per_step=2, grasps_per_scene=4, sdf_points=16)
+    with pytest.raises(ValueError, match="made for network"):
+        train(data, tmp_path / "other", big, steps=1, progress=False, init=tmp_path / "first.pt")
+    assert main(["--data", str(data), "--out", str(tmp_path / "cli"), "--steps", "0", "--init", str(tmp_path / "first.pt"),
+                 "--hidden", "999", "--no-progress"]) == 2

@@ -12,6 +12,9 @@ name                   what                                                   ne
 ``ebm-centred``        ``EBMGraspPolicy(centring=True)``: ``ebm``'s samples     ``assets/models/ebm.pt``
                        centred on the target points between the fingers
                        (:mod:`policies.grasping.centring`)
+``ebm-cone``           ``ebm-centred`` with the friction-cone check: grasps   ``assets/models/ebm.pt``
+                       whose observed contact angle is past atan(0.9) rank
+                       last (:mod:`policies.grasping.contact`)
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -54,6 +57,9 @@ GRASP_POLICIES: Registry[GraspPolicy] = Registry(
         "ebm-ycbcal": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_ycbcal.pt"}, MODELS_DIR / "ebm_ycbcal.pt"),
         # ebm.pt's samples moved to the middle of what the fingers close on (docs/ebm.md, "Centring the sampled grasps")
         "ebm-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm.pt", "centring": True}, MODELS_DIR / "ebm.pt"),
+        # ebm-centred, then grasps outside the friction cone on the observed surface ranked last (docs/ebm.md)
+        "ebm-cone": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm.pt", "centring": True, "contact_check": True},
+                          MODELS_DIR / "ebm.pt"),
     })
 """The grasp policies by name (:class:`policies.registry.Registry`)."""
 

@@ -20,6 +20,7 @@ from activegrasp_env.types import RGBDView
 
 from ..base import GraspPolicy, empty_grasps
 from ..centring import CentringConfig, centre_grasps, demoted, nearby_points
+from ..contact import ContactCheckConfig, observed_surface, over_cone
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -81,12 +82,16 @@ class EBMGraspPolicy(GraspPolicy):
 
     def __init__(self, checkpoint: str | os.PathLike | GraspEnergyModel = DEFAULT_CHECKPOINT,
                  sampler: SamplerConfig | None = None, threads: int | None = None,
-                 energy_temperature: float | None = None, centring: "CentringConfig | bool | None" = None):
+                 energy_temperature: float | None = None, centring: "CentringConfig | bool | None" = None,
+                 contact_check: "ContactCheckConfig | bool | None" = None):
         """``centring``: move the sampled grasps to the middle of the target points between their fingers before
         ranking (:mod:`policies.grasping.centring`; ``True`` for its defaults; p_S is the model's for the moved
         grasps). ``energy_temperature``: sample from E_S at this temperature instead of the checkpoint's (a lower one
         concentrates the Langevin chains on the energy's modes; the reported, calibrated p_S does not change,
-        see ``ebm-sharp`` in docs/ebm.md). A given model is copied before its temperature is changed."""
+        see ``ebm-sharp`` in docs/ebm.md). A given model is copied before its temperature is changed.
+        ``contact_check``: rank the grasps whose contact angle on the observed target surface is outside the
+        friction cone after the others (:mod:`policies.grasping.contact`; ``True`` for its defaults; grasp policy
+        ``ebm-cone``). The p_S of every grasp stays the model's."""
         model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
         if energy_temperature is not None:
             t = energy_temperature
@@ -100,6 +105,11 @@ class EBMGraspPolicy(GraspPolicy):
         if centring is not None and centring is not False and not isinstance(centring, CentringConfig):
             raise TypeError(f"centring must be a CentringConfig, True, False or None, got {type(centring).__name__}")
         self.centring = centring or None
+        if contact_check is True:
+            contact_check = ContactCheckConfig()
+        if contact_check is not None and contact_check is not False and not isinstance(contact_check, ContactCheckConfig):
+            raise TypeError(f"contact_check must be a ContactCheckConfig, True, False or None, got {type(contact_check).__name__}")
+        self.contact_check = contact_check or None
         self.model = model
         self.energy_temperature = energy_temperature
         self.sampler = sampler or SamplerConfig()
@@ -121,7 +131,8 @@ class EBMGraspPolicy(GraspPolicy):
         dense = None
         if self.centring is not None and self.centring.demote_collisions:
             dense = nearby_points(np.concatenate([tgt, bg]), tgt.mean(0), self.centring)
-        return self.from_points(model_input_points(tgt, bg), max_grasps, seed, dense)
+        surface = observed_surface(views, self.contact_check) if self.contact_check is not None else None
+        return self.from_points(model_input_points(tgt, bg), max_grasps, seed, dense, surface)
 
     @torch.no_grad()
     def score(self, points: np.ndarray, grasps: np.ndarray) -> np.ndarray:
@@ -137,8 +148,9 @@ class EBMGraspPolicy(GraspPolicy):
     def _demote(self, order: torch.Tensor, sampled: torch.Tensor, moved: torch.Tensor, width: torch.Tensor,
                 obstacles: torch.Tensor, max_grasps: int, chunk: int = 64) -> torch.Tensor:
         """``order`` (best first) with the demoted grasps (:func:`~policies.grasping.centring.demoted`) after the
-        others. Checked a chunk at a time down the ranking until ``max_grasps`` grasps pass: the first
-        ``max_grasps`` of the result are those of checking every grasp, at a fraction of the cost."""
+        others, and how many lead it undemoted. Checked a chunk at a time down the ranking until ``max_grasps``
+        grasps pass: the first ``max_grasps`` of the result are those of checking every grasp, at a fraction of
+        the cost."""
         keep, low = [], []
         for i in range(0, len(order), chunk):
             idx = order[i:i + chunk]
@@ -146,14 +158,35 @@ class EBMGraspPolicy(GraspPolicy):
             keep.append(idx[~bad])
             low.append(idx[bad])
             if sum(len(k) for k in keep) >= max_grasps:
-                return torch.cat(keep + low + [order[i + chunk:]])
-        return torch.cat(keep + low)
+                kept = sum(len(k) for k in keep)
+                return torch.cat(keep + low + [order[i + chunk:]]), kept
+        return torch.cat(keep + low), sum(len(k) for k in keep)
+
+    def _demote_cone(self, order: torch.Tensor, T: torch.Tensor, width: torch.Tensor,
+                     surface: tuple[np.ndarray, np.ndarray], max_grasps: int, first: int, chunk: int = 32) -> torch.Tensor:
+        """``order`` with the grasps over the friction cone (:func:`~policies.grasping.contact.over_cone`) among its
+        first ``first`` (those centring kept) moved behind the others of those ``first``. Checked a chunk at a
+        time until ``max_grasps`` pass, so the first ``max_grasps`` are those of checking every grasp."""
+        head, tail = order[:first], order[first:]
+        keep, low = [], []
+        for i in range(0, len(head), chunk):
+            idx = head[i:i + chunk]
+            bad = torch.as_tensor(over_cone(T[idx].double().numpy(), width[idx].double().numpy(), surface,
+                                            self.contact_check))
+            keep.append(idx[~bad])
+            low.append(idx[bad])
+            if sum(len(k) for k in keep) >= max_grasps:
+                return torch.cat(keep + low + [head[i + chunk:], tail])
+        return torch.cat(keep + low + [tail])
 
     def from_points(self, points: np.ndarray, max_grasps: int = 16, seed: int | None = None,
-                    obstacle_points: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    obstacle_points: np.ndarray | None = None,
+                    surface: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Sample, rank and return the best ``max_grasps`` (rows, p_S) for model input points (1024, 4).
         ``obstacle_points`` (M, 3): the denser cloud centring checks the moved fingers against (default: the
-        input points; :meth:`predict` passes the views' points near the target)."""
+        input points; :meth:`predict` passes the views' points near the target). ``surface`` (points, normals):
+        the observed target surface ``contact_check`` measures on (:meth:`predict` passes the views'; default:
+        the input's target points, normals turned away from their centroid)."""
         from .losses import sigma_of
 
         old = torch.get_num_threads()
@@ -177,9 +210,14 @@ class EBMGraspPolicy(GraspPolicy):
                 rows = se3.poses_to_rows(T[0], w[0])
                 order = torch.argsort(p, descending=True, stable=True)
                 order = order[inside_action_bounds(rows)[order]]  # the env rejects an action with a row outside them
+                kept = len(order)
                 if self.centring is not None and self.centring.demote_collisions:
                     obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
-                    order = self._demote(order, sampled[0], T[0], w[0], obst, max_grasps)
+                    order, kept = self._demote(order, sampled[0], T[0], w[0], obst, max_grasps)
+                if self.contact_check is not None:
+                    if surface is None:
+                        surface = _input_surface(points, self.contact_check)
+                    order = self._demote_cone(order, T[0], w[0], surface, max_grasps, kept)
                 order = order[:max_grasps]
             out, prob = empty_grasps(max_grasps), np.full(max_grasps, np.nan)
             out[: len(order)] = rows[order].double().numpy()
@@ -190,6 +228,18 @@ class EBMGraspPolicy(GraspPolicy):
             return out, prob
         finally:
             torch.set_num_threads(old)
+
+
+def _input_surface(points: np.ndarray, cfg: ContactCheckConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The target rows of model input points (1024, 4) with PCA normals turned away from their centroid: the
+    contact check's surface when no views are given (sparser than the views', so a coarser check)."""
+    from policies.perception.pointcloud import estimate_normals
+
+    tgt = np.asarray(points, np.float64)
+    tgt = tgt[tgt[:, 3] > 0.5, :3]
+    if len(tgt) < 3:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return tgt, estimate_normals(tgt, tgt - tgt.mean(0), cfg.neighbours)
 
 
 def inside_action_bounds(rows: torch.Tensor) -> torch.Tensor:

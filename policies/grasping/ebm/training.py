@@ -13,6 +13,11 @@ grasps (with replacement when a scene has fewer). Losses:
 total = (L+ + L-) / 2 + ``ap_weight`` L_ap + ``sdf_weight`` L_sdf, Adam. Checkpoints (model, optimiser, step,
 RNG state, training wall time over all sittings) are written atomically every ``checkpoint_every`` steps and at the end; a rerun with the same
 ``--out`` resumes from the last one. ``log.csv`` gets one row per ``log_every`` steps.
+
+``--init MODEL`` starts a new run from a model's weights (an exported file such as
+``assets/models/ebm_uncalibrated.pt``, or a run's ``checkpoint.pt``) instead of a random initialisation: the
+network size is the model's, the optimiser and the step count start afresh, and the checkpoint's ``meta`` records
+the model's file, SHA-256, steps and training wall time, so the total compute stays stated.
 """
 from __future__ import annotations
 
@@ -133,9 +138,32 @@ def losses(model: GraspEnergyModel, batch: dict, cfg: TrainConfig, gen: torch.Ge
     return out
 
 
+def init_network(init: str | os.PathLike) -> NetworkConfig:
+    """The network config of the model ``--init`` starts from."""
+    from .checkpoint import read_checkpoint
+
+    return NetworkConfig(**read_checkpoint(init)["network_config"])
+
+
+def init_record(init: str | os.PathLike) -> dict:
+    """What a run started from ``init`` records of it: file, SHA-256, its steps and training wall time."""
+    import hashlib
+
+    from .checkpoint import read_checkpoint
+
+    state = read_checkpoint(init)
+    meta = state.get("meta") if isinstance(state.get("meta"), dict) else {}
+    wall = state.get("train_wall_s", meta.get("train_wall_s"))
+    return {"path": str(init), "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(), "step": int(state["step"]),
+            "train_wall_s": float(wall) if isinstance(wall, (int, float)) else None,
+            "data": meta.get("data"), "init": meta.get("init")}
+
+
 def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = TrainConfig(), minutes: float | None = None,
-          steps: int | None = None, device: str = "cpu", progress: bool = True, threads: int | None = None) -> Path:
-    """Train (or resume) a model into ``out``; stops after ``steps`` total steps or ``minutes`` of this run."""
+          steps: int | None = None, device: str = "cpu", progress: bool = True, threads: int | None = None,
+          init: str | os.PathLike | None = None) -> Path:
+    """Train (or resume) a model into ``out``; stops after ``steps`` total steps or ``minutes`` of this run.
+    ``init``: a model file whose weights a new run starts from (its network config must be ``cfg.network``)."""
     from tqdm import tqdm
 
     from ..dataset import GraspDataset
@@ -155,7 +183,21 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
     opt = torch.optim.Adam([p for p in model.parameters() if p.requires_grad], lr=cfg.lr)
     ck = out / "checkpoint.pt"
     step, rng, gen = 0, np.random.default_rng(cfg.seed), torch.Generator().manual_seed(cfg.seed)
-    (out / "config.json").write_text(json.dumps({"train": asdict(cfg), "data": str(data)}, indent=1) + "\n")
+    started_from = None
+    if init is not None:
+        started_from = init_record(init)
+        cfg_file = out / "config.json"
+        if ck.exists():
+            old = json.loads(cfg_file.read_text()).get("init") if cfg_file.exists() else None
+            if not old or old.get("sha256") != started_from["sha256"]:
+                raise ValueError(f"{out} holds a run that did not start from {init}: use another --out, or resume "
+                                 "it without --init")
+        else:
+            load_checkpoint(init, model, expect_config=asdict(cfg.network))
+    elif ck.exists() and (out / "config.json").exists():
+        started_from = json.loads((out / "config.json").read_text()).get("init")
+    (out / "config.json").write_text(json.dumps({"train": asdict(cfg), "data": str(data), "init": started_from},
+                                                indent=1) + "\n")
     prior_wall = 0.0
     if ck.exists():
         state = load_checkpoint(ck, model, expect_config=asdict(cfg.network))
@@ -177,7 +219,7 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
         save_checkpoint(ck, model, asdict(cfg.network), step, train_wall_s=prior_wall + time.perf_counter() - t0,
                         optimizer=opt.state_dict(),
                         numpy_rng=json.dumps(rng.bit_generator.state), torch_rng=gen.get_state(),
-                        meta={"train": asdict(cfg), "data": str(data), "train_scenes": len(ds)})
+                        meta={"train": asdict(cfg), "data": str(data), "train_scenes": len(ds), "init": started_from})
 
     try:
         while True:
@@ -222,17 +264,31 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--device", default="cpu", help="torch device (cpu, cuda)")
     ap.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--channels", type=int, default=NetworkConfig.channels)
-    ap.add_argument("--hidden", type=int, default=NetworkConfig.hidden)
+    ap.add_argument("--channels", type=int, default=None, help=f"VN channels (default {NetworkConfig.channels}; with --init the model's)")
+    ap.add_argument("--hidden", type=int, default=None, help=f"hidden width (default {NetworkConfig.hidden}; with --init the model's)")
+    ap.add_argument("--init", default=None, help="start a new run from this model's weights (an exported model file or "
+                                                 "a run's checkpoint.pt); the optimiser starts afresh")
     ap.add_argument("--no-scene", action="store_true", help="ablation: target points only")
     ap.add_argument("--no-failures", action="store_true", help="ablation: successes only, one energy")
     ap.add_argument("--no-ap", action="store_true", help="ablation: no AP loss")
     ap.add_argument("--fixed-temperature", action="store_true", help="ablation: temperature frozen at 1")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
-    cfg = TrainConfig(network=NetworkConfig(channels=a.channels, hidden=a.hidden), seed=a.seed, use_scene=not a.no_scene,
-                      dual=not a.no_failures, use_ap=not a.no_ap, learn_temperature=not a.fixed_temperature)
-    ck = train(a.data, a.out, cfg, a.minutes, a.steps, a.device, not a.no_progress, a.threads)
+    try:
+        if a.init is not None:
+            net = init_network(a.init)
+            for name in ("channels", "hidden"):
+                given = getattr(a, name)
+                if given is not None and given != getattr(net, name):
+                    raise ValueError(f"--{name} {given} differs from the --init model's {getattr(net, name)}; leave it out")
+        else:
+            net = NetworkConfig(**{k: v for k, v in (("channels", a.channels), ("hidden", a.hidden)) if v is not None})
+        cfg = TrainConfig(network=net, seed=a.seed, use_scene=not a.no_scene, dual=not a.no_failures, use_ap=not a.no_ap,
+                          learn_temperature=not a.fixed_temperature)
+        ck = train(a.data, a.out, cfg, a.minutes, a.steps, a.device, not a.no_progress, a.threads, init=a.init)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"activegrasp train ebm: {e}", file=sys.stderr)
+        return 2
     print(f"checkpoint: {ck}")
     return 0
 
