@@ -37,6 +37,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-scene", type=int, default=8, help="the policy's first N ranked grasps labelled per scene")
     ap.add_argument("--seed", type=int, default=0, help="seeds the policy per scene")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--scenes", type=int, default=None,
+                    help="mine only the shards holding the first N scenes; the others are copied as they are")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     from activegrasp_env.grasp_data.mining import mine
@@ -48,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--per-scene must be >= 1, got {a.per_scene}")
         ckpt = a.checkpoint or (str(required_file(a.policy)) if required_file(a.policy) else None)
         m = mine(a.data, a.out, functools.partial(make_propose, a.policy, a.checkpoint, a.per_scene), a.policy,
-                 checkpoint=ckpt, per_scene=a.per_scene, seed=a.seed, workers=a.workers, progress=not a.no_progress)
+                 checkpoint=ckpt, per_scene=a.per_scene, seed=a.seed, workers=a.workers, progress=not a.no_progress, scenes=a.scenes)
     except (GraspPolicyNotFoundError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp data mine: {e}", file=sys.stderr)
         return 2

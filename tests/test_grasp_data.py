@@ -321,3 +321,24 @@ def test_mining_adds_the_policys_labelled_grasps_and_resumes(tmp_path, reference
     assert (out / sorted(m_ref["shards"])[0]).stat().st_mtime_ns == before
     assert mine_main([*args[:-2], "4", "--no-progress"]) == 2  # other settings: refused
     assert mine_main(["--data", str(ref), "--out", str(ref), "--no-progress"]) == 2  # never into the input
+
+
+@pytest.mark.slow
+def test_a_round_over_the_first_scenes_copies_the_other_shards(tmp_path, reference):
+    """--scenes 1: the shard of scene 0 is mined, scene 1's shard is the input's byte for byte; the manifest says so."""
+    from benchmarks.mine_grasps import main as mine_main
+
+    ref, m_ref = reference
+    out = tmp_path / "part"
+    args = ["--data", str(ref), "--out", str(out), "--policy", "antipodal", "--per-scene", "2", "--scenes", "1",
+            "--no-progress"]
+    assert mine_main(args) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    first, second = sorted(m_ref["shards"])
+    assert (out / second).read_bytes() == (ref / second).read_bytes()
+    assert m["shards"][second]["mined"] == 0 < m["shards"][first]["mined"] == m["totals"]["mined"]
+    assert m["mining"][-1]["scenes"] == 1 and m["totals"]["scenes"] == 2
+    assert m["totals"]["grasps"] == m_ref["totals"]["grasps"] + m["totals"]["mined"]
+    assert mine_main(args) == 0  # resume: nothing to do
+    assert mine_main([*args[:-2], "2", "--no-progress"]) == 2  # another --scenes: other settings, refused
+    assert mine_main([*args[:-2], "0", "--no-progress"]) == 2  # not a count

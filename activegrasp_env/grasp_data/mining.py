@@ -21,6 +21,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -114,11 +115,13 @@ def mine_shard(src: str, dst: str, object_set: str, propose: Propose, per_scene:
 
 
 def round_settings(src_manifest: dict, src: Path, policy: str, checkpoint_sha256: str | None, per_scene: int,
-                   seed: int) -> dict:
+                   seed: int, scenes: int | None = None) -> dict:
     """What must match for two sittings to write into the same mined dataset."""
-    return json.loads(json.dumps({"from": str(src), "from_settings": src_manifest.get("settings"),
-                                  "policy": policy, "checkpoint_sha256": checkpoint_sha256,
-                                  "per_scene": int(per_scene), "seed": int(seed), "labels": "full"}))
+    out = {"from": str(src), "from_settings": src_manifest.get("settings"), "policy": policy,
+           "checkpoint_sha256": checkpoint_sha256, "per_scene": int(per_scene), "seed": int(seed), "labels": "full"}
+    if scenes is not None:
+        out["scenes"] = int(scenes)
+    return json.loads(json.dumps(out))
 
 
 def file_sha256(path: str | os.PathLike) -> str:
@@ -127,15 +130,19 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def mine(data: str | os.PathLike, out: str | os.PathLike, make_propose: Callable[[], Propose], policy: str,
          checkpoint: str | None = None, per_scene: int = 8, seed: int = 0, workers: int = 1,
-         progress: bool = True) -> dict:
+         progress: bool = True, scenes: int | None = None) -> dict:
     """Mine every shard of dataset ``data`` into ``out`` (resumable); returns the output's manifest.
 
-    ``make_propose()`` builds the policy's callable in each process (it is called once per worker)."""
+    ``make_propose()`` builds the policy's callable in each process (it is called once per worker). ``scenes``:
+    mine only the shards that hold the first ``scenes`` scenes (a whole shard at a time) and copy the others as
+    they are, so the output is still the whole dataset (a cheaper round; the manifest records it)."""
     from tqdm import tqdm
 
     data, out = Path(data), Path(out)
     if per_scene < 1 or workers < 1:
         raise ValueError(f"per_scene and workers must be >= 1, got {per_scene} and {workers}")
+    if scenes is not None and (isinstance(scenes, bool) or not isinstance(scenes, int) or scenes < 1):
+        raise ValueError(f"scenes must be a whole number >= 1 (or None for all), got {scenes!r}")
     mpath = data / MANIFEST
     if not mpath.is_file():
         raise FileNotFoundError(f"{data} has no {MANIFEST}: make a dataset with activegrasp data generate")
@@ -145,7 +152,7 @@ def mine(data: str | os.PathLike, out: str | os.PathLike, make_propose: Callable
     if src["totals"]["scenes"] != src["scenes"]:
         raise ValueError(f"{data} is incomplete ({src['totals']['scenes']} of {src['scenes']} scenes): finish it with "
                          "activegrasp data generate first")
-    want = round_settings(src, data, policy, file_sha256(checkpoint) if checkpoint else None, per_scene, seed)
+    want = round_settings(src, data, policy, file_sha256(checkpoint) if checkpoint else None, per_scene, seed, scenes)
     out.mkdir(parents=True, exist_ok=True)
     opath = out / MANIFEST
     if opath.exists():
@@ -157,6 +164,13 @@ def mine(data: str | os.PathLike, out: str | os.PathLike, make_propose: Callable
     jobs, done = [], {}
     for name in names:
         a_first = read_shard(data / name)["scene_index"]
+        if scenes is not None and int(a_first[0]) >= scenes:  # not mined this round: the shard as it is
+            if not ((out / name).exists() and file_sha256(out / name) == file_sha256(data / name)):
+                shutil.copyfile(data / name, out / name)
+            c = src["shards"][name]
+            done[name] = {"scenes": len(a_first), "grasps": int(c["grasps"]), "successes": int(c["successes"]),
+                          "mined": int(c.get("mined", 0))}
+            continue
         if (out / name).exists() and shard_ok(out / name, int(a_first[0]), len(a_first)):
             a = read_shard(out / name)
             done[name] = {"scenes": len(a_first), "grasps": int(len(a["success"])), "successes": int(a["success"].sum()),

@@ -46,12 +46,9 @@ class CaptureViews:
 
 
 def observed_geometry(views, row: np.ndarray) -> dict:
-    from policies.perception.pointcloud import estimate_normals, view_points, voxel_downsample
+    from policies.grasping.contact import ContactCheckConfig, observed_surface
 
-    tgt, dirs, _, _ = view_points(views)
-    pts, d = voxel_downsample(tgt, VOXEL, dirs)
-    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
-    normals = estimate_normals(pts, d, NEIGHBOURS)
+    pts, normals = observed_surface(views, ContactCheckConfig(voxel=VOXEL, neighbours=NEIGHBOURS))
     geo = measure(row, (pts, normals), np.zeros((0, 3)))
     return {"target_points": int(len(pts)), **{k: geo.to_dict()[k] for k in ("contact_angle", "depth", "pad_points")}}
 
