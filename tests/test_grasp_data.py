@@ -339,6 +339,10 @@ def test_a_round_over_the_first_scenes_copies_the_other_shards(tmp_path, referen
     assert m["shards"][second]["mined"] == 0 < m["shards"][first]["mined"] == m["totals"]["mined"]
     assert m["mining"][-1]["scenes"] == 1 and m["totals"]["scenes"] == 2
     assert m["totals"]["grasps"] == m_ref["totals"]["grasps"] + m["totals"]["mined"]
+    from activegrasp_env.grasp_data.generate import info
+
+    said = info(out)  # the mined rows' outcomes, by split of the target object
+    assert f"objects: {m['totals']['mined']}: success" in said and "on-policy" not in info(ref)
     assert mine_main(args) == 0  # resume: nothing to do
     assert mine_main([*args[:-2], "2", "--no-progress"]) == 2  # another --scenes: other settings, refused
     assert mine_main([*args[:-2], "0", "--no-progress"]) == 2  # not a count

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..files import atomic_write_text
 from ..revision import code_revision
+from ..types import Outcome
 from .candidates import CandidateConfig
 from .labelling import OUTCOMES, REASONS, LabelConfig
 from .scene_record import SOURCES, DataConfig, make_scene_record
@@ -175,16 +176,29 @@ def info(root: str | os.PathLike) -> str:
     m = json.loads((root / MANIFEST).read_text())
     reasons = np.zeros(len(REASONS), dtype=np.int64)
     sizes = []
+    val = set((m.get("split") or {}).get("val_objects") or [])
+    mined = {"train": np.zeros(len(Outcome), np.int64), "val": np.zeros(len(Outcome), np.int64)}
+    code = SOURCES.index("on_policy")
     for name in m["shards"]:
         a = read_shard(root / name)
         reasons += np.bincount(a["reason"], minlength=len(REASONS))
         sizes.append((root / name).stat().st_size)
+        off = a["grasp_offsets"]
+        for i, target in enumerate(a["target_name"].tolist()):
+            sl = slice(int(off[i]), int(off[i + 1]))
+            on = a["source"][sl] == code
+            if on.any():
+                mined["val" if target in val else "train"] += np.bincount(a["outcome"][sl][on], minlength=len(Outcome))
     t = m["totals"]
     lines = [f"{root}: {t['scenes']} of {m['scenes']} scenes, {t['grasps']} grasps, success ratio "
              f"{t['successes'] / max(t['grasps'], 1):.3f} ({m['object_set']}, version {m['package_version']})",
              "reasons: " + ", ".join(f"{r} {int(c)}" for r, c in zip(REASONS, reasons)),
              f"shards: {len(sizes)}, median {np.median(sizes) / 1e6:.2f} MB, total {sum(sizes) / 1e6:.1f} MB" if sizes else "shards: 0",
              "made by: " + (", ".join(m["code_revisions"]) if m.get("code_revisions") else "unrecorded (made before datasets recorded their code revision)")]
+    for split, c in mined.items():  # the mined rows: what the policy of each round would have executed
+        if c.sum():
+            lines.append(f"on-policy rows, {split} objects: {int(c.sum())}: " + ", ".join(
+                f"{o.value} {int(n)} ({n / c.sum():.1%})" for o, n in zip(Outcome, c)))
     return "\n".join(lines)
 
 
