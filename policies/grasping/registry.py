@@ -15,6 +15,9 @@ name                   what                                                   ne
 ``ebm-cone``           ``ebm-centred`` with the friction-cone check: grasps   ``assets/models/ebm.pt``
                        whose observed contact angle is past atan(0.9) rank
                        last (:mod:`policies.grasping.contact`)
+``ebm-v2``             ``EBMGraspPolicy`` on grasp model v2 (``ebm.pt``        ``assets/models/ebm_v2.pt``
+                       trained on with round 1 of on-policy mining; issue 32)
+``ebm-v2-centred``     ``ebm-v2`` with centring                                ``assets/models/ebm_v2.pt``
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -60,6 +63,10 @@ GRASP_POLICIES: Registry[GraspPolicy] = Registry(
         # ebm-centred, then grasps outside the friction cone on the observed surface ranked last (docs/ebm.md)
         "ebm-cone": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm.pt", "centring": True, "contact_check": True},
                           MODELS_DIR / "ebm.pt"),
+        # v2: ebm.pt's weights trained on with on-policy mined grasps (MODEL_CARD.md, "ebm_v2.pt")
+        "ebm-v2": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt"}, MODELS_DIR / "ebm_v2.pt"),
+        "ebm-v2-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt", "centring": True},
+                                MODELS_DIR / "ebm_v2.pt"),
     })
 """The grasp policies by name (:class:`policies.registry.Registry`)."""
 
