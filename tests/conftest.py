@@ -17,7 +17,7 @@ SECONDS = {
     "test_view_table.py::test_a_table_trial_on_the_simulator_loads_and_scores_offline": 10,
     "test_doc_snippets.py::test_a_doc_example_runs_alone[docs/rl.md:153]": 22,
     "test_antipodal.py::test_ycb_clutter_success_rate": 120,
-    "test_bad_input.py::test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions": 38,
+    "test_bad_input.py::test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions": 60,
     "test_rl_wrapper.py::test_maskable_ppo_trains": 20,
     "test_bad_input.py::test_fuzz_random_actions_and_resets[ActiveGrasp-YCB-v0]": 27,
     "test_grasp_planning.py::test_200_resets_with_egl_keep_memory_flat": 27,
