@@ -205,6 +205,46 @@ def test_resume_after_kill(tmp_path, reference):
         generate(out, 2, seed=4, workers=1, cfg=SMALL, scenes_per_shard=1, progress=False)
 
 
+def test_protocol_views_start_with_the_benchmarks_fixed_initial_views(tmp_path):
+    from dataclasses import replace
+
+    from activegrasp_env.grasp_data.generate import generate
+    from activegrasp_env.grasp_data.shards import read_shard
+    from activegrasp_env.protocol import ProtocolConfig, initial_view_poses
+
+    cfg = replace(SMALL, view_mode="protocol", views=(3, 3), distractors=(9, 9))
+    m = generate(tmp_path, 1, seed=5, workers=1, cfg=cfg, scenes_per_shard=1, progress=False)
+    a = read_shard(tmp_path / next(iter(m["shards"])))
+    n = int(a["num_views"][0])
+    assert n in (3, 4)  # 4: the target hid in all three and a view from above was added
+    np.testing.assert_allclose(a["view_poses"][0][:2], initial_view_poses(ProtocolConfig()), atol=1e-6)
+    assert len(json.loads(str(a["scene_json"][0]))["objects"]) == 10  # 9 distractors: the benchmark's clutter
+    assert m["settings"]["data"]["view_mode"] == "protocol"
+
+
+def test_view_mode_and_clutter_errors():
+    with pytest.raises(ValueError, match="view_mode must be one of"):
+        DataConfig(view_mode="fixed")
+    with pytest.raises(ValueError, match="2 fixed initial views first"):
+        DataConfig(view_mode="protocol", views=(1, 4))
+    r = subprocess.run([sys.executable, "-m", "benchmarks.cli", "data", "generate", "--out", "x", "--scenes", "1",
+                        "--view-mode", "protocol", "--views", "1", "4"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and "views must satisfy 2 <= min" in r.stderr, r.stderr
+
+
+def test_a_dataset_written_before_view_mode_resumes(tmp_path, reference):
+    import shutil
+
+    ref, m1 = reference
+    out = tmp_path / "old"
+    shutil.copytree(ref, out)
+    manifest = json.loads((out / "manifest.json").read_text())
+    del manifest["settings"]["data"]["view_mode"]  # as the manifests of data made before the field existed
+    (out / "manifest.json").write_text(json.dumps(manifest))
+    m = _generate(out, 2, 1)
+    assert m["totals"] == m1["totals"] and m["run"]["new_grasps"] == 0
+
+
 def test_code_revision_of_this_checkout_and_outside_git(tmp_path):
     from activegrasp_env.revision import code_revision
 

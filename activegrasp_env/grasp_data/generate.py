@@ -27,7 +27,7 @@ from ..revision import code_revision
 from ..types import Outcome
 from .candidates import CandidateConfig
 from .labelling import OUTCOMES, REASONS, LabelConfig
-from .scene_record import SOURCES, DataConfig, make_scene_record
+from .scene_record import MAX_VIEWS, SOURCES, VIEW_MODES, DataConfig, make_scene_record
 from .shards import pack, read_shard, shard_name, shard_ok, write_shard
 
 MANIFEST = "manifest.json"
@@ -59,6 +59,17 @@ def settings(cfg: DataConfig, seed: int, scenes_per_shard: int) -> dict:
     w = WorldConfig()
     return _json_round_trip({"format": FORMAT, "data": asdict(cfg), "seed": int(seed), "scenes_per_shard": int(scenes_per_shard),
             "executor": {"grasp": asdict(GraspConfig()), "time_step": w.time_step, "solver_iterations": w.solver_iterations}})
+
+
+def upgraded(old: dict) -> dict:
+    """A manifest's settings with the :class:`DataConfig` fields added since it was written, at their defaults.
+
+    A field added later defaults to what the code did before it existed, so an older dataset resumes (and
+    compares) as it was made."""
+    if not isinstance(old, dict) or not isinstance(old.get("data"), dict):
+        return old
+    defaults = _json_round_trip(asdict(DataConfig()))
+    return {**old, "data": {**{k: v for k, v in defaults.items() if k not in old["data"]}, **old["data"]}}
 
 
 def _json_round_trip(d: dict) -> dict:
@@ -101,7 +112,7 @@ def generate(out: str | os.PathLike, scenes: int, seed: int = 0, workers: int = 
     revisions = []
     if mpath.exists():
         old = json.loads(mpath.read_text())
-        if old.get("settings") != want:
+        if upgraded(old.get("settings")) != want:
             raise ValueError(f"{out} holds a dataset made with other settings (see {mpath}); use another --out "
                              "or the same settings to resume")
         revisions = list(old.get("code_revisions", []))
@@ -217,6 +228,13 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--scenes-per-shard", type=int, default=8)
     g.add_argument("--mode", default="fast", choices=["fast", "full"], help="labelling executor (see labelling.py)")
     g.add_argument("--antipodal", type=int, default=CandidateConfig.antipodal, help="antipodal candidates per scene")
+    g.add_argument("--distractors", type=int, nargs=2, metavar=("MIN", "MAX"), default=DataConfig.distractors,
+                   help="objects besides the target, uniform in [MIN, MAX] (at most 9; the benchmark's clutter has 9)")
+    g.add_argument("--views", type=int, nargs=2, metavar=("MIN", "MAX"), default=DataConfig.views,
+                   help=f"rendered views per scene, uniform in [MIN, MAX] (at most {MAX_VIEWS})")
+    g.add_argument("--view-mode", default=DataConfig.view_mode, choices=VIEW_MODES,
+                   help="'random': every view around the target; 'protocol': the benchmark's 2 fixed initial views "
+                        "first, then random ones (--views counts both; MIN >= 2)")
     g.add_argument("--no-progress", action="store_true")
     i = sub.add_parser("info", help="summarise a dataset")
     i.add_argument("root")
@@ -224,8 +242,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.cmd == "info":
         print(info(args.root))
         return 0
-    cfg = DataConfig(object_set=args.object_set, labels=LabelConfig(mode=args.mode),
-                     candidates=CandidateConfig(antipodal=args.antipodal))
+    try:
+        cfg = DataConfig(object_set=args.object_set, labels=LabelConfig(mode=args.mode),
+                         candidates=CandidateConfig(antipodal=args.antipodal), distractors=tuple(args.distractors),
+                         views=tuple(args.views), view_mode=args.view_mode)
+    except ValueError as e:
+        ap.error(str(e))
     m = generate(args.out, args.scenes, args.seed, args.workers, cfg, args.scenes_per_shard, not args.no_progress)
     t, run = m["totals"], m["run"]
     print(f"{args.out}: {t['scenes']} scenes, {t['grasps']} grasps, success ratio {t['successes'] / max(t['grasps'], 1):.3f}; "

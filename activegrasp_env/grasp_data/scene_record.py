@@ -26,6 +26,8 @@ SOURCES = ("antipodal", "hard_negative", "easy_negative", "on_policy")
 """Where a candidate came from (the ``source`` code of each grasp). ``on_policy``: a grasp a trained policy ranked
 first, labelled by ``activegrasp data mine`` (:mod:`.mining`); ``data generate`` never makes one."""
 MAX_VIEWS = 4
+VIEW_MODES = ("random", "protocol")
+"""How a scene's views are placed (:attr:`DataConfig.view_mode`)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +44,11 @@ class DataConfig:
     """Camera distance from the target centre, metres (uniform), as the env's candidate views."""
     view_elevation_deg: tuple[float, float] = (10.0, 80.0)
     """Camera elevation above the target's horizontal plane, degrees (uniform), azimuth uniform."""
+    view_mode: str = "random"
+    """``"random"``: every view placed at random around the target (radius, elevation and azimuth as above).
+    ``"protocol"``: as a benchmark trial sees the scene: the first two views are the protocol's fixed initial
+    views (:func:`~activegrasp_env.protocol.initial_view_poses`, looking at the clutter region, not the target),
+    the others random around the target; ``views`` then counts the fixed two (its minimum must be >= 2)."""
     candidates: CandidateConfig = field(default_factory=CandidateConfig)
     labels: LabelConfig = field(default_factory=LabelConfig)
     keep_collisions: float = 0.25
@@ -64,6 +71,11 @@ class DataConfig:
         lo, hi = self.views
         if not 1 <= lo <= hi <= MAX_VIEWS:
             raise ValueError(f"views must satisfy 1 <= min <= max <= {MAX_VIEWS}, got {self.views}")
+        if self.view_mode not in VIEW_MODES:
+            raise ValueError(f"view_mode must be one of {list(VIEW_MODES)}, got {self.view_mode!r}")
+        if self.view_mode == "protocol" and lo < 2:
+            raise ValueError(f"view_mode 'protocol' renders the 2 fixed initial views first, so views must satisfy "
+                             f"2 <= min <= max <= {MAX_VIEWS}, got {self.views}")
         if not 0.0 <= self.keep_collisions <= 1.0:
             raise ValueError(f"keep_collisions must be in [0, 1], got {self.keep_collisions}")
 
@@ -100,7 +112,11 @@ class SceneRecord:
 
 def _views(world: RecordingWorld, centre: np.ndarray, n: int, cfg: DataConfig, rng: np.random.Generator) -> list:
     out = []
-    for _ in range(n):
+    if cfg.view_mode == "protocol":
+        from ..protocol import ProtocolConfig, initial_view_poses
+
+        out = [world.render(pose) for pose in initial_view_poses(ProtocolConfig())]
+    for _ in range(n - len(out)):
         r = rng.uniform(*cfg.view_radius)
         el = np.radians(rng.uniform(*cfg.view_elevation_deg))
         az = rng.uniform(0.0, 2.0 * np.pi)
