@@ -106,6 +106,7 @@ def main(argv=None) -> int:
             report["paired"].append(row)
             print(f"paired rounds {k} vs {k + 1}, {split} objects: {row}")
     if a.out:
+        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
         Path(a.out).write_text(json.dumps(report, indent=1) + "\n")
     return 0
 
