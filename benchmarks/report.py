@@ -76,9 +76,13 @@ def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
     by_proto: dict[str, list[dict]] = {}
     for p in paths:
         for f in result_files(p):
-            for r in read_jsonl(f):
+            for i, r in enumerate(read_jsonl(f), 1):
                 if str(r.get("selector", "")).startswith("table:"):
                     continue  # view-outcome tables are not methods (benchmarks.view_table)
+                if not isinstance(r, dict) or "protocol" not in r or "method" not in r:
+                    raise ReportError(f"{f}: record {i} is not a benchmark trial record (no 'protocol' or 'method' "
+                                      "field); a results folder may hold only `activegrasp bench run` records: "
+                                      "move other JSONL files out of it, or pass the results files themselves")
                 by_proto.setdefault(r["protocol"], []).append(r)
     return {k: latest(v) for k, v in by_proto.items()}
 

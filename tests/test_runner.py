@@ -680,6 +680,18 @@ def test_leaderboard_merges_and_refuses(tmp_path):
     assert rp.main([str(a), str(other_version), "--leaderboard", str(tmp_path / "no.md")]) == 2
 
 
+def test_report_names_a_file_that_is_not_benchmark_records(tmp_path):
+    import benchmarks.report as rp
+
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    (folder / "hand.jsonl").write_text("".join(json.dumps(r) + "\n" for r in HAND))
+    (folder / "calibration.jsonl").write_text(json.dumps({"seed": 1, "outcome": "success"}) + "\n")
+    with pytest.raises(rp.ReportError, match=r"calibration.jsonl: record 1 is not a benchmark trial record"):
+        rp.load([folder])
+    assert rp.main([str(folder), "--out", str(tmp_path / "out")]) == 2
+
+
 def test_report_wall_times_and_readme_block(tmp_path):
     folder = tmp_path / "hand"
     folder.mkdir()

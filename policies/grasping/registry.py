@@ -18,6 +18,11 @@ name                   what                                                   ne
 ``ebm-v2``             ``EBMGraspPolicy`` on grasp model v2 (``ebm.pt``        ``assets/models/ebm_v2.pt``
                        trained on with round 1 of on-policy mining; issue 32)
 ``ebm-v2-centred``     ``ebm-v2`` with centring                                ``assets/models/ebm_v2.pt``
+``ebm-v2r2``           ``EBMGraspPolicy`` on grasp model v2, round 2           ``assets/models/ebm_v2r2.pt``
+                       (``ebm_v2.pt`` trained on with its own mined grasps;
+                       p_S through a Platt calibrator fitted on executed
+                       grasps in training-object clutter)
+``ebm-v2r2-centred``   ``ebm-v2r2`` with centring                              ``assets/models/ebm_v2r2.pt``
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -67,6 +72,10 @@ GRASP_POLICIES: Registry[GraspPolicy] = Registry(
         "ebm-v2": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt"}, MODELS_DIR / "ebm_v2.pt"),
         "ebm-v2-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt", "centring": True},
                                 MODELS_DIR / "ebm_v2.pt"),
+        # v2 round 2: ebm_v2.pt trained on with ebm-v2-centred's own mined grasps, Platt-calibrated (MODEL_CARD.md)
+        "ebm-v2r2": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt"}, MODELS_DIR / "ebm_v2r2.pt"),
+        "ebm-v2r2-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt", "centring": True},
+                                  MODELS_DIR / "ebm_v2r2.pt"),
     })
 """The grasp policies by name (:class:`policies.registry.Registry`)."""
 
