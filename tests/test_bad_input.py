@@ -146,10 +146,14 @@ def test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions()
         bad = padded.copy()
         bad[0, 7] = 0.5
         assert not space.contains((1, bad))
-        from policies.grasping.registry import available_grasp_policies
+        from policies.grasping.ebm.policy import EBMGraspPolicy
+        from policies.grasping.ebm.sampler import SamplerConfig
+        from policies.grasping.registry import available_grasp_policies, grasp_policy_class
 
         for name in available_grasp_policies():  # every shipped policy; two scenes for the benchmark's two
-            policy = make_grasp_policy(name)
+            # the rows' form does not depend on how many grasps the sampler draws: 128 rather than 512 for time
+            small = {"sampler": SamplerConfig(num_grasps=128)} if issubclass(grasp_policy_class(name), EBMGraspPolicy) else {}
+            policy = make_grasp_policy(name, **small)
             for seed in ((0, 1) if name in ("antipodal", "ebm-centred") else (0,)):
                 obs, _ = env.reset(seed=seed)
                 rows = policy(views_from_observation(obs), max_grasps=env.max_grasps, seed=seed)
