@@ -444,6 +444,34 @@ def test_the_ebm_policy_leaves_out_grasps_outside_the_action_bounds():
     assert np.all((out[kept] >= GRASP_LOW) & (out[kept] <= GRASP_HIGH)) and np.isnan(p[~kept]).all()
 
 
+def test_datasets_are_joined_only_when_their_objects_and_codes_agree(tmp_path):
+    import json
+
+    from policies.grasping.dataset import GraspDataset, open_split
+    from policies.grasping.ebm.training import TrainConfig, main, train
+
+    a, b = _tiny_dataset(tmp_path / "a"), _tiny_dataset(tmp_path / "b")
+    joined = open_split([a, b], "train")
+    assert len(joined) == 4 and len(open_split(a)) == 2 and isinstance(open_split(str(a)), GraspDataset)
+    assert torch.equal(joined[2]["grasps"], GraspDataset(b)[0]["grasps"])
+    cfg = TrainConfig(network=SMALL_NET, scenes_per_step=2, grasps_per_scene=4, sdf_points=16, checkpoint_every=1, log_every=1)
+    ck = torch.load(train([a, b], tmp_path / "run", cfg, steps=1, progress=False), weights_only=True)
+    assert ck["meta"]["data"] == [str(a), str(b)] and ck["meta"]["train_scenes"] == 4
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["data"] == [str(a), str(b)]
+    assert main(["--data", str(a), str(b), "--out", str(tmp_path / "cli"), "--steps", "1", "--no-progress"]) == 0
+    # another validation split, or other label codes: a clear error naming the field, never a silent join
+    m = json.loads((b / "manifest.json").read_text())
+    (b / "manifest.json").write_text(json.dumps({**m, "split": {"test": False, "val_objects": ["procedural/000"]}}))
+    with pytest.raises(ValueError, match="different validation objects"):
+        open_split([a, b])
+    (b / "manifest.json").write_text(json.dumps({**m, "sources": ["antipodal", "on_policy"]}))
+    with pytest.raises(ValueError, match="differ in 'sources'"):
+        open_split([a, b])
+    assert main(["--data", str(a), str(b), "--out", str(tmp_path / "bad"), "--steps", "1", "--no-progress"]) == 2
+    with pytest.raises(ValueError, match="at least one"):
+        open_split([])
+
+
 def test_a_run_started_from_a_model_begins_at_its_weights_and_records_it(tmp_path):
     from policies.grasping.ebm.export import export
     from policies.grasping.ebm.training import TrainConfig, main, train

@@ -289,6 +289,7 @@ def test_ycb_concurrent_builders_do_not_corrupt_the_cache(tmp_path):
         futs = [ex.submit(vhacd_mod.build_entry, YCB_DIR, "strawberry", str(tmp_path), FAST) for _ in range(2)]
         metas = [f.result() for f in futs]
     assert metas[0]["urdf"] == metas[1]["urdf"]
+    assert sorted(m["built"] for m in metas) == [False, True]  # the second builder waited and reused the first's
     col = Path(metas[0]["urdf"]).parent / "collision.obj"
     assert vhacd_mod.count_obj_groups(col) == metas[0]["hulls"] >= 1
     assert not list(tmp_path.rglob("*.tmp*")) and not list(tmp_path.rglob("*.log"))

@@ -2,7 +2,8 @@
 
 An entry lives under ``<cache>/ycb/<name>/<mesh sha256[:16]>-<vhacd params hash[:8]>/`` and holds the
 hulls (``collision.obj``), a URDF with the original visual mesh and the hulls, and ``meta.json`` (hull
-count, extents, parameters). Every write is atomic, so concurrent builders never leave partial files.
+count, extents, parameters). Every write is atomic, so concurrent builders never leave partial files, and a
+lock file beside each entry (``.<entry>.lock``) makes a second builder wait for the first instead of repeating it.
 """
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ import numpy as np
 import pybullet as p
 
 from ..assets import sha256_file
-from ..files import atomic_write_text
+from ..files import atomic_write_text, exclusive
 
 
 @dataclass(frozen=True)
@@ -177,8 +178,12 @@ def build_entry(root: str, name: str, cache_dir: str, params: VhacdParams) -> di
     meta_path = entry / "meta.json"
     built = False
     if not collision.is_file():
-        run_vhacd(str(src_obj), str(collision), params)
-        built = True
+        # One builder per entry: a second process (a test or benchmark worker) waits here instead of running
+        # the same decomposition (seconds to half a minute an object) beside it.
+        with exclusive(entry.parent / f".{entry.name}.lock"):
+            if not collision.is_file():
+                run_vhacd(str(src_obj), str(collision), params)
+                built = True
     # The URDF holds absolute paths into `root`, so its file name carries a hash of that path.
     root_key = hashlib.sha256(str(root_p.resolve()).encode()).hexdigest()[:8]
     urdf = entry / f"{name}-{root_key}.urdf"

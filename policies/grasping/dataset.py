@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -86,6 +87,34 @@ class GraspDataset(Dataset):
         n = sum(int(self._shards[s]["grasp_offsets"][i + 1] - self._shards[s]["grasp_offsets"][i]) for s, i in self._items)
         k = sum(int(self[j]["success"].sum()) for j in range(len(self)))
         return k / max(n, 1)
+
+
+_SAME = ("object_set", "outcomes", "reasons", "sources")
+
+
+def open_split(roots: "str | os.PathLike | Sequence[str | os.PathLike]", split: str = "train") -> Dataset:
+    """The ``split`` of one dataset, or of several concatenated in the order given (e.g. a mined round and a round
+    on other scenes). Datasets that are joined must agree on the object set, the validation objects and the label
+    codes (``outcomes``, ``reasons``, ``sources``), so that a split is the same objects and a code the same label in
+    each; otherwise a ``ValueError`` names the field that differs."""
+    from torch.utils.data import ConcatDataset
+
+    roots = [roots] if isinstance(roots, (str, os.PathLike)) else list(roots)
+    if not roots:
+        raise ValueError("open_split needs at least one dataset directory")
+    parts = [GraspDataset(r, split) for r in roots]
+    if len(parts) == 1:
+        return parts[0]
+    first = parts[0]
+    for ds in parts[1:]:
+        for key in _SAME:
+            if ds.manifest.get(key) != first.manifest.get(key):
+                raise ValueError(f"{ds.root} and {first.root} differ in {key!r}: only datasets of one object set and "
+                                 "label codes can be joined")
+        if sorted(ds.manifest["split"]["val_objects"]) != sorted(first.manifest["split"]["val_objects"]):
+            raise ValueError(f"{ds.root} and {first.root} hold out different validation objects: joining them would "
+                             "train on the other's validation objects")
+    return ConcatDataset(parts)
 
 
 def collate_scenes(items: list[dict]) -> dict:

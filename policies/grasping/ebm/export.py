@@ -36,7 +36,8 @@ def run_wall_seconds(run: Path) -> float:
     return total + last
 
 
-def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "trained", data: str | None = None) -> dict:
+def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "trained",
+           data: "str | list[str] | None" = None) -> dict:
     """Write the shippable file; returns its ``meta``."""
     from .calibration import fit_temperature, split_logits
     from .policy import load_model
@@ -53,9 +54,9 @@ def export(run: str | os.PathLike, out: str | os.PathLike, temperature: str = "t
     meta.update(step=int(state["step"]), train_wall_s=round(wall, 1), source=str(ck),
                 temperature_trained=float(model.temperature.detach()))
     if temperature == "val-fit":
-        from ..dataset import GraspDataset
+        from ..dataset import open_split
 
-        ds = GraspDataset(data or meta["data"], "val")
+        ds = open_split(data or meta["data"], "val")
         logits, y = split_logits(model, ds)
         t = fit_temperature(logits, y)
         with torch.no_grad():
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--run", required=True, help="training run directory (activegrasp train ebm --out)")
     ap.add_argument("--out", required=True, help="model file to write (e.g. assets/models/ebm.pt)")
     ap.add_argument("--temperature", choices=TEMPERATURES, default="trained")
-    ap.add_argument("--data", default=None, help="dataset for the val fit (default: the run's training data)")
+    ap.add_argument("--data", default=None, nargs="+", help="dataset(s) for the val fit (default: the run's training data)")
     a = ap.parse_args(argv)
     meta = export(a.run, a.out, a.temperature, a.data)
     size = Path(a.out).stat().st_size / 1e6

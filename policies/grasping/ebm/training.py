@@ -29,6 +29,7 @@ import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -159,14 +160,23 @@ def init_record(init: str | os.PathLike) -> dict:
             "data": meta.get("data"), "init": meta.get("init")}
 
 
-def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = TrainConfig(), minutes: float | None = None,
+def data_record(data) -> "str | list[str]":
+    """How a run records its data: the directory, or the list of directories joined."""
+    if isinstance(data, (str, os.PathLike)):
+        return str(data)
+    data = [str(d) for d in data]
+    return data[0] if len(data) == 1 else data
+
+
+def train(data: "str | os.PathLike | Sequence[str | os.PathLike]", out: str | os.PathLike, cfg: TrainConfig = TrainConfig(), minutes: float | None = None,
           steps: int | None = None, device: str = "cpu", progress: bool = True, threads: int | None = None,
           init: str | os.PathLike | None = None) -> Path:
     """Train (or resume) a model into ``out``; stops after ``steps`` total steps or ``minutes`` of this run.
+    ``data``: a dataset directory, or several whose train splits are joined (:func:`~policies.grasping.dataset.open_split`).
     ``init``: a model file whose weights a new run starts from (its network config must be ``cfg.network``)."""
     from tqdm import tqdm
 
-    from ..dataset import GraspDataset
+    from ..dataset import open_split
 
     if steps is None and minutes is None:
         raise ValueError("give steps or minutes")
@@ -174,7 +184,8 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
     out.mkdir(parents=True, exist_ok=True)
     if threads:
         torch.set_num_threads(threads)
-    ds = GraspDataset(data, "train")
+    ds = open_split(data, "train")
+    data = data_record(data)
     if len(ds) == 0:
         raise ValueError(f"{data}: the train split is empty")
     items = [ds[i] for i in range(len(ds))]
@@ -196,7 +207,7 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
             load_checkpoint(init, model, expect_config=asdict(cfg.network))
     elif ck.exists() and (out / "config.json").exists():
         started_from = json.loads((out / "config.json").read_text()).get("init")
-    (out / "config.json").write_text(json.dumps({"train": asdict(cfg), "data": str(data), "init": started_from},
+    (out / "config.json").write_text(json.dumps({"train": asdict(cfg), "data": data, "init": started_from},
                                                 indent=1) + "\n")
     prior_wall = 0.0
     if ck.exists():
@@ -219,7 +230,7 @@ def train(data: str | os.PathLike, out: str | os.PathLike, cfg: TrainConfig = Tr
         save_checkpoint(ck, model, asdict(cfg.network), step, train_wall_s=prior_wall + time.perf_counter() - t0,
                         optimizer=opt.state_dict(),
                         numpy_rng=json.dumps(rng.bit_generator.state), torch_rng=gen.get_state(),
-                        meta={"train": asdict(cfg), "data": str(data), "train_scenes": len(ds), "init": started_from})
+                        meta={"train": asdict(cfg), "data": data, "train_scenes": len(ds), "init": started_from})
 
     try:
         while True:
@@ -257,7 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     """``activegrasp train ebm``."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(prog="activegrasp train ebm", description=__doc__.splitlines()[0])
-    ap.add_argument("--data", required=True, help="dataset directory (activegrasp data generate)")
+    ap.add_argument("--data", required=True, nargs="+", help="dataset directory (activegrasp data generate); several "
+                                                             "are joined (one object set and validation split)")
     ap.add_argument("--out", required=True, help="run directory (created; reused to resume)")
     ap.add_argument("--minutes", type=float, help="stop after this many minutes of this run")
     ap.add_argument("--steps", type=int, help="stop at this many total steps")
