@@ -23,6 +23,9 @@ name                   what                                                   ne
                        p_S through a Platt calibrator fitted on executed
                        grasps in training-object clutter)
 ``ebm-v2r2-centred``   ``ebm-v2r2`` with centring                              ``assets/models/ebm_v2r2.pt``
+``ebm-v2-robust``      ``ebm-v2-centred``, its best 64 grasps ranked by p_S     ``assets/models/ebm_v2.pt``
+                       averaged over small pose errors
+                       (:mod:`policies.grasping.robust`)
 =====================  =====================================================  ==========================================
 
 A missing checkpoint is a ``FileNotFoundError`` that names the file. Add a policy in one file and either
@@ -76,6 +79,9 @@ GRASP_POLICIES: Registry[GraspPolicy] = Registry(
         "ebm-v2r2": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt"}, MODELS_DIR / "ebm_v2r2.pt"),
         "ebm-v2r2-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt", "centring": True},
                                   MODELS_DIR / "ebm_v2r2.pt"),
+        # ebm-v2-centred ranked by p_S under small pose errors (docs/ebm.md, "Ranking by p_S under pose errors")
+        "ebm-v2-robust": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt", "centring": True, "robust": True},
+                               MODELS_DIR / "ebm_v2.pt"),
     })
 """The grasp policies by name (:class:`policies.registry.Registry`)."""
 

@@ -21,6 +21,7 @@ from activegrasp_env.types import RGBDView
 from ..base import GraspPolicy, empty_grasps
 from ..centring import CentringConfig, centre_grasps, demoted, nearby_points
 from ..contact import ContactCheckConfig, observed_surface, over_cone
+from ..robust import RobustConfig, robust_scores
 from . import se3
 from .checkpoint import read_checkpoint
 from .model import GraspEnergyModel
@@ -83,7 +84,8 @@ class EBMGraspPolicy(GraspPolicy):
     def __init__(self, checkpoint: str | os.PathLike | GraspEnergyModel = DEFAULT_CHECKPOINT,
                  sampler: SamplerConfig | None = None, threads: int | None = None,
                  energy_temperature: float | None = None, centring: "CentringConfig | bool | None" = None,
-                 contact_check: "ContactCheckConfig | bool | None" = None):
+                 contact_check: "ContactCheckConfig | bool | None" = None,
+                 robust: "RobustConfig | bool | None" = None):
         """``centring``: move the sampled grasps to the middle of the target points between their fingers before
         ranking (:mod:`policies.grasping.centring`; ``True`` for its defaults; p_S is the model's for the moved
         grasps). ``energy_temperature``: sample from E_S at this temperature instead of the checkpoint's (a lower one
@@ -91,7 +93,9 @@ class EBMGraspPolicy(GraspPolicy):
         see ``ebm-sharp`` in docs/ebm.md). A given model is copied before its temperature is changed.
         ``contact_check``: rank the grasps whose contact angle on the observed target surface is outside the
         friction cone after the others (:mod:`policies.grasping.contact`; ``True`` for its defaults; grasp policy
-        ``ebm-cone``). The p_S of every grasp stays the model's."""
+        ``ebm-cone``). ``robust``: rank the best grasps by their p_S averaged over small pose errors
+        (:mod:`policies.grasping.robust`; ``True`` for its defaults; grasp policy ``ebm-v2-robust``). The p_S of
+        every grasp stays the model's."""
         model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
         if energy_temperature is not None:
             t = energy_temperature
@@ -110,6 +114,11 @@ class EBMGraspPolicy(GraspPolicy):
         if contact_check is not None and contact_check is not False and not isinstance(contact_check, ContactCheckConfig):
             raise TypeError(f"contact_check must be a ContactCheckConfig, True, False or None, got {type(contact_check).__name__}")
         self.contact_check = contact_check or None
+        if robust is True:
+            robust = RobustConfig()
+        if robust is not None and robust is not False and not isinstance(robust, RobustConfig):
+            raise TypeError(f"robust must be a RobustConfig, True, False or None, got {type(robust).__name__}")
+        self.robust = robust or None
         self.model = model
         self.energy_temperature = energy_temperature
         self.sampler = sampler or SamplerConfig()
@@ -210,6 +219,13 @@ class EBMGraspPolicy(GraspPolicy):
                 rows = se3.poses_to_rows(T[0], w[0])
                 order = torch.argsort(p, descending=True, stable=True)
                 order = order[inside_action_bounds(rows)[order]]  # the env rejects an action with a row outside them
+                if self.robust is not None and len(order):
+                    head = order[: self.robust.top]
+                    sigma = float(sigma_of(self.sampler.k_min))
+                    r = robust_scores(lambda P: self.model.calibrated_log_probs(
+                        scene, P[None], torch.full((1, len(P)), self.sampler.width), sigma)[0][0].exp(),
+                        T[0, head], self.robust, gen)
+                    order = torch.cat([head[torch.argsort(r, descending=True, stable=True)], order[self.robust.top:]])
                 kept = len(order)
                 if self.centring is not None and self.centring.demote_collisions:
                     obst = pts[0, :, :3] if obstacle_points is None else torch.as_tensor(np.asarray(obstacle_points, np.float32))
