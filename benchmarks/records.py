@@ -109,6 +109,12 @@ def read_jsonl(path: str | os.PathLike) -> list[dict]:
     return _parse(Path(path), Path(path).read_bytes())[0]
 
 
+def read_jsonl_with_torn(path: str | os.PathLike) -> tuple[list[dict], int]:
+    """(records, bytes of a torn last line that were left out) of one JSONL file: :func:`read_jsonl`, for a caller
+    that says when a file ends in a torn write."""
+    return _parse(Path(path), Path(path).read_bytes())
+
+
 def _parse(path: Path, data: bytes) -> tuple[list[dict], int]:
     """(records, torn bytes at the end)."""
     end = data.rfind(b"\n") + 1

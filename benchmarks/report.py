@@ -5,6 +5,7 @@
     activegrasp bench report a/ b/ --leaderboard LEADERBOARD.md
     activegrasp bench report results/paper100 --doc    # the tables into docs/results.md's marked block (RESULTS_DOC)
     activegrasp bench report results/occluded --table results/tables   # + offline SR and regret on the view table
+    activegrasp bench report results/paper100 --html site/  # the results website instead (benchmarks.site)
 
 Per method, the paper's Tab. 1 layout: Success, Drop, Fail, Invalid, SR (with its 95 % Wilson score interval)
 and ECE (15 equal-width bins, over the executed grasps that carry a predicted success probability; Invalid
@@ -532,7 +533,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--table", metavar="PATH", default=None,
                     help="a view-outcome tables folder ('bench table --out', e.g. results/tables) or table file: put "
                          "each method's offline SR and regret on its protocol's table beside its online SR")
+    ap.add_argument("--html", metavar="DIR", default=None,
+                    help="write the results website into DIR instead (index.html, plots/, thumbs/; opens from disk, "
+                         "no network): leaderboard, pair matrix, plots and every trial (benchmarks.site)")
+    ap.add_argument("--thumbnails", metavar="N", type=int, default=None,
+                    help="with --html: re-run N trials per protocol version to draw each method's views (default 2: "
+                         "the first trials where the methods disagree; 0: none; seconds per trial and method)")
+    ap.add_argument("--trials", metavar="LIST", default=None,
+                    help="with --html: re-run exactly these trials for thumbnails, e.g. '37' or '1,5,9' or '0-3'")
+    ap.add_argument("--thumbnail-methods", metavar="METHOD", nargs="+", default=None,
+                    help="with --html: re-run only these methods for thumbnails (default: all of them)")
+    ap.add_argument("--no-progress", action="store_true", help="with --html: no progress bar while re-running trials")
     a = ap.parse_args(argv)
+    if a.html is None and (a.thumbnails is not None or a.trials is not None or a.thumbnail_methods is not None):
+        ap.error("--thumbnails, --trials and --thumbnail-methods belong to --html DIR")
+    if a.html is not None and (a.leaderboard or a.readme or a.table or a.out):
+        ap.error("--html builds the website alone; run --out/--leaderboard/--doc/--table in another call")
+    if a.html is not None:
+        return _html_main(a)
     try:
         if a.leaderboard:
             records, source = merge_for_leaderboard(a.results)
@@ -566,6 +584,26 @@ def main(argv: list[str] | None = None) -> int:
     except (ReportError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp bench report: {e}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _html_main(a) -> int:
+    from .site import SiteConfig, SiteError, build_site
+    from .site.data import parse_trials
+
+    try:
+        config = SiteConfig(out=Path(a.html), thumbnails=2 if a.thumbnails is None else a.thumbnails,
+                            trials=parse_trials(a.trials) if a.trials is not None else None,
+                            methods=a.thumbnail_methods, plots=not a.no_plots,
+                            progress=not a.no_progress)
+        result = build_site(a.results, config)
+    except (SiteError, ReportError) as e:
+        print(f"activegrasp bench report: {e}", file=sys.stderr)
+        return 2
+    for w in result.warnings:
+        print(f"activegrasp bench report: warning: {w}", file=sys.stderr)
+    print(f"wrote {result.index} ({result.bytes / 1e6:.1f} MB in {config.out}, {result.seconds:.1f} s); open it in a "
+          "browser, no server needed")
     return 0
 
 

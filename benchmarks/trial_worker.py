@@ -75,13 +75,15 @@ class TrialWorker:
 
             torch.set_num_threads(self._old_threads)
 
-    def run(self, method: Method | dict, trial: Trial | dict) -> dict:
-        """One trial of one method -> its JSON-safe record."""
+    def run(self, method: Method | dict, trial: Trial | dict, episode: Episode | None = None) -> dict:
+        """One trial of one method -> its JSON-safe record. ``episode``: an :class:`~policies.episode.Episode` to
+        fill (its final observation, grasps and the selector's scores: what ``benchmarks.site`` draws from a
+        re-run trial); the record does not depend on it."""
         method = method if isinstance(method, Method) else Method(**method)
         trial = trial if isinstance(trial, Trial) else Trial(**trial)
         t_start = time.perf_counter()
         rec = new_record(self.context, method, trial, method.view_budget(self.protocol.view_budget))
-        ep = Episode()
+        ep = episode if episode is not None else Episode()
         setup_s, stage, env_key = 0.0, "setup", None
 
         def check_reset(_obs: dict, info: dict) -> None:

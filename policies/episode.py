@@ -41,6 +41,9 @@ class Episode:
     """The candidate index of every view the selector asked for, in order."""
     view_rejections: list[tuple[int, str]] = field(default_factory=list)
     """(candidate, why) of the views the env did not take."""
+    view_scores: list[np.ndarray | None] = field(default_factory=list)
+    """Per view asked for: the selector's ``last_scores`` after that choice (a copy; None for a selector that keeps
+    none), the candidate scores it ranked by (NaN where masked)."""
     observation: dict | None = None
     """The observation the grasp policy saw (after the last view)."""
     grasps: np.ndarray | None = None
@@ -89,6 +92,8 @@ def play_episode(env, selector, grasp_policy, *, seed: int | None = None, option
         t = time.perf_counter()
         idx = int(selector.select(obs))
         t_["select"].append(time.perf_counter() - t)
+        scores = getattr(selector, "last_scores", None)
+        ep.view_scores.append(None if scores is None else np.array(scores, dtype=np.float64, copy=True))
         ep.stage = "view_step"
         t = time.perf_counter()
         obs, _, terminated, _, step = env.step((0, idx))

@@ -1,0 +1,251 @@
+"""Re-running recorded trials to draw what each method saw: the page's view thumbnails and candidate caps.
+
+Records keep what a method chose (candidate indices, the outcome, p_S), not the images. The runner is
+deterministic on one host (same protocol, method and seed -> the same observations and outcome; docs/benchmark.md,
+"Across hosts"), so a recorded trial is run again here, with the same :class:`~benchmarks.trial_worker.TrialWorker`
+the runner uses, and its :class:`~policies.episode.Episode` gives the views, the candidate poses, the selector's
+scores and the executed grasp. The re-run's outcome is compared with the record's: on the host that made the
+records they agree; on another host (another CPU's vector kernels, other library versions) the episode may take
+other views and end otherwise, and the page says so beside that method's thumbnails instead of hiding it.
+
+Each (trial, method) is kept in ``thumbs/<group>/<trial>/<method>.json`` with its images; a later build with the
+same records reuses it (the record's seed, outcome and views must match what it was drawn for).
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from PIL import Image, ImageDraw
+
+from ..view_sheet import SheetStyle, _tiles
+from .data import Group, _slug
+
+COMPARED = ("outcome", "reason", "executed_index", "views")
+"""Record fields a re-run must reproduce to count as the same episode (p_S is compared to 1e-6 besides)."""
+CACHE_FORMAT = 1
+"""Bumped when what a cached ``<method>.json`` holds changes (older ones are drawn again)."""
+
+
+@dataclass(frozen=True)
+class ThumbnailStyle:
+    """How the thumbnails are drawn (the demo's view sheet style, :class:`benchmarks.view_sheet.SheetStyle`)."""
+
+    scale: float = 0.5
+    """Scale of each view (0.5: a 256 px view becomes a 128 px thumbnail)."""
+    jpeg_quality: int = 85
+    """JPEG quality of the thumbnails (1-95)."""
+    grasp_rgb: tuple[int, int, int] = (255, 200, 0)
+    """Colour of the executed grasp drawn into the last view (fingertips joined, approach line)."""
+    approach_m: float = 0.06
+    """Length of the approach line drawn behind the grasp centre, metres."""
+
+
+def _quat_matrix(q: Sequence[float]) -> np.ndarray:
+    """3x3 rotation of a unit quaternion (x, y, z, w)."""
+    x, y, z, w = (float(v) for v in q)
+    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def grasp_points(row: Sequence[float], approach_m: float = 0.06) -> np.ndarray:
+    """(4, 3) world points of a grasp row ``[x y z qx qy qz qw width]``: the two fingertips (along the grasp
+    frame's y axis, ``width`` apart), the centre, and a point ``approach_m`` back along the approach (+z)."""
+    row = np.asarray(row, dtype=np.float64)
+    p, R, w = row[:3], _quat_matrix(row[3:7]), float(row[7])
+    return np.stack([p - 0.5 * w * R[:, 1], p + 0.5 * w * R[:, 1], p, p - approach_m * R[:, 2]])
+
+
+def project(points: np.ndarray, pose: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pixel coordinates (N, 2), in front of the camera (N,)) of world points seen by a camera with world-from-
+    camera ``pose`` (OpenCV) and intrinsics ``K`` (pixel centres at half-integers, as the unprojection)."""
+    inv = np.linalg.inv(np.asarray(pose, dtype=np.float64))
+    pc = np.asarray(points, dtype=np.float64) @ inv[:3, :3].T + inv[:3, 3]
+    front = pc[:, 2] > 1e-6
+    z = np.where(front, pc[:, 2], 1.0)
+    uv = np.stack([K[0, 0] * pc[:, 0] / z + K[0, 2], K[1, 1] * pc[:, 1] / z + K[1, 2]], axis=1) - 0.5
+    return uv, front
+
+
+def draw_grasp(tile: np.ndarray, row: Sequence[float], pose: np.ndarray, K: np.ndarray, scale: float,
+               style: ThumbnailStyle) -> np.ndarray:
+    """``tile`` (a view scaled by ``scale``) with the grasp drawn: a bar between the fingertips, a dot at the
+    centre and the approach line; unchanged if the grasp is behind the camera."""
+    uv, front = project(grasp_points(row, style.approach_m), pose, K)
+    if not front.all():
+        return tile
+    uv = (uv + 0.5) * scale
+    img = Image.fromarray(tile)
+    d = ImageDraw.Draw(img)
+    (a, b, c, back) = [tuple(map(float, x)) for x in uv]
+    d.line([back, c], fill=(0, 0, 0), width=4)
+    d.line([back, c], fill=style.grasp_rgb, width=2)
+    d.line([a, b], fill=(0, 0, 0), width=5)
+    d.line([a, b], fill=style.grasp_rgb, width=3)
+    for x, y in (a, b):
+        d.ellipse([x - 3, y - 3, x + 3, y + 3], fill=style.grasp_rgb, outline=(0, 0, 0))
+    return np.asarray(img)
+
+
+def compare(recorded: dict, rerun: dict) -> list[str]:
+    """What differs between a record and its re-run (empty: the same episode)."""
+    out = [f"{k}: recorded {recorded.get(k)!r}, re-run {rerun.get(k)!r}" for k in COMPARED
+           if recorded.get(k) != rerun.get(k)]
+    a, b = recorded.get("p_success"), rerun.get("p_success")
+    if (a is None) != (b is None) or (a is not None and abs(float(a) - float(b)) > 1e-6):
+        out.append(f"p_success: recorded {a!r}, re-run {b!r}")
+    return out
+
+
+def _cap(obs: dict, chosen: list[int], scores: list) -> dict:
+    """The candidate cap seen from above: each candidate's (x, y) offset from the point they look at (mm),
+    whether it was reachable, the views chosen, and the selector's scores per choice (None: no scores)."""
+    poses = np.asarray(obs["candidate_poses"], dtype=np.float64)
+    centre = np.asarray(obs["candidate_centre"], dtype=np.float64)
+    reach = np.asarray(obs["candidate_mask"], dtype=bool).copy()
+    reach[[c for c in chosen if 0 <= c < len(reach)]] = True  # visited candidates were reachable
+    xy = np.round((poses[:, :2, 3] - centre[:2]) * 1000).astype(int)
+    valid_pose = np.abs(poses).sum(axis=(1, 2)) > 0
+    return {"xy": xy.tolist(), "reachable": (reach & valid_pose).astype(int).tolist(), "chosen": list(chosen),
+            "scores": [None if s is None else [None if not math.isfinite(v) else round(float(v), 5) for v in s]
+                       for s in scores]}
+
+
+def _stamp(record: dict) -> dict:
+    """What a cached drawing must match to be reused for ``record``."""
+    return {"format": CACHE_FORMAT, "method": record["method"], "trial": int(record["trial"]),
+            "seed": record.get("seed"), "outcome": record.get("outcome"), "views": record.get("views"),
+            "protocol_hash": record.get("protocol_hash")}
+
+
+def render_group(group: Group, trials: Sequence[int], out: Path, style: ThumbnailStyle | None = None,
+                 progress: bool = True, methods: Sequence[str] | None = None) -> tuple[dict, list[str]]:
+    """Re-run ``trials`` of every method of ``group`` (or of ``methods``) and draw them under ``out/thumbs/<group>/``.
+
+    Returns (renders: trial -> method -> what the page shows, notes: why something was not drawn or differs).
+    Nothing here raises for a trial: a method that cannot be built here, or a protocol file that changed since the
+    run, becomes a note."""
+    style = style or ThumbnailStyle()
+    renders: dict[str, dict] = {}
+    notes: list[str] = []
+    by_key = {(r["method"], int(r["trial"])): r for r in group.records}
+    order = [m for m in group.methods if methods is None or m in methods]
+    units = [(t, m) for t in trials for m in order if (m, t) in by_key]
+    if not units:
+        return renders, notes
+    todo, root = [], out / "thumbs" / group.key
+    for t, m in units:
+        cached = root / str(t) / f"{_slug(m)}.json"
+        if cached.is_file():
+            try:
+                entry = json.loads(cached.read_text())
+            except ValueError:
+                entry = None
+            if isinstance(entry, dict) and entry.get("stamp") == _stamp(by_key[m, t]) and all(
+                    (out / v[k]).is_file() for v in entry.get("views", []) for k in ("rgb", "depth")):
+                renders.setdefault(str(t), {})[m] = entry
+                continue
+        todo.append((t, m))
+    if not todo:
+        return renders, notes
+    worker, trial_list, why = _worker(group)
+    if worker is None:
+        notes.append(f"no thumbnails drawn: {why}")
+        return renders, notes
+    from tqdm import tqdm
+
+    from ..methods import parse_method
+    from ..records import package_version
+    from ..host import host_facts, record_bits_key
+
+    here = host_facts().get("bits_key")
+    if group.version != package_version():
+        notes.append(f"the records were made by version {group.version}, the thumbnails by {package_version()}: "
+                     "the re-runs may differ from the records")
+    bad_methods: dict[str, str] = {}
+    try:
+        for t, m in tqdm(todo, desc=f"thumbnails {group.protocol}", unit="trial", disable=not progress, file=sys.stderr):
+            rec = by_key[m, t]
+            if m in bad_methods:
+                continue
+            try:
+                method = parse_method(m)
+            except (ValueError, FileNotFoundError) as e:
+                bad_methods[m] = str(e)
+                notes.append(f"{m}: no thumbnails (the method cannot be built here: {e})")
+                continue
+            if not 0 <= t < len(trial_list):
+                notes.append(f"trial {t} is not in the protocol file's {len(trial_list)} trials")
+                continue
+            from policies.episode import Episode
+
+            ep = Episode()
+            rerun = worker.run(method, trial_list[t], episode=ep)
+            entry = _draw(rec, rerun, ep, root / str(t), out, style)
+            entry["host_differs"] = record_bits_key(rec) not in (None, here)
+            (root / str(t) / f"{_slug(m)}.json").write_text(json.dumps(entry))
+            renders.setdefault(str(t), {})[m] = entry
+    finally:
+        worker.close()
+    return renders, notes
+
+
+def _worker(group: Group):
+    """(TrialWorker, its trials, None) for the group's protocol, or (None, None, why not)."""
+    from ..protocol import ProtocolError, load_protocol, protocol_hash, trial_list
+    from ..trial_worker import TrialWorker
+
+    try:
+        proto = load_protocol(group.protocol)
+        trials = trial_list(proto)
+    except (ProtocolError, OSError, ValueError) as e:
+        return None, None, f"protocol {group.protocol!r} cannot be loaded here ({e})"
+    digest = protocol_hash(proto, trials)
+    if group.protocol_hash is not None and digest != group.protocol_hash:
+        return None, None, (f"the protocol file {proto.source} now has hash {digest}, the records {group.protocol_hash}: "
+                            "its trials changed since the run, so re-running them would show other episodes")
+    return TrialWorker(proto, digest, len(trials), threads=1), trials, None
+
+
+def _draw(rec: dict, rerun: dict, ep, folder: Path, out: Path, style: ThumbnailStyle) -> dict:
+    """Write the thumbnails of one re-run episode; returns its page entry."""
+    from activegrasp_env.observation import views_from_observation
+
+    folder.mkdir(parents=True, exist_ok=True)
+    slug = _slug(rec["method"])
+    obs = ep.observation
+    entry: dict = {"stamp": _stamp(rec), "views": [], "differences": compare(rec, rerun),
+                   "rerun": {k: rerun.get(k) for k in ("outcome", "reason", "p_success", "executed_index", "views")}}
+    if obs is None:  # the episode stopped before its grasp decision (an error record)
+        entry["error"] = rerun.get("reason") or "the re-run stopped before the grasp"
+        return entry
+    views = views_from_observation(obs)
+    sheet = SheetStyle(scale=style.scale)
+    K = np.asarray(obs["intrinsics"], dtype=np.float64)
+    k = int((ep.end or {}).get("executed_index", -1))
+    grasp = ep.grasps[k] if ep.grasps is not None and 0 <= k < len(ep.grasps) else None
+    n_init = len(views) - len(ep.chosen_views) + len(ep.view_rejections)
+    for i, view in enumerate(views):
+        rgb, depth = _tiles(view, sheet)
+        last = i == len(views) - 1
+        if last and grasp is not None:
+            rgb = draw_grasp(rgb, grasp, view.pose, K, style.scale, style)
+            depth = draw_grasp(depth, grasp, view.pose, K, style.scale, style)
+        files = {}
+        for kind, tile in (("rgb", rgb), ("depth", depth)):
+            path = folder / f"{slug}_{i}_{kind}.jpg"
+            Image.fromarray(tile).save(path, quality=style.jpeg_quality, optimize=True)
+            files[kind] = path.relative_to(out).as_posix()
+        label = f"initial {i + 1}" if i < n_init else f"view {i - n_init + 1}"
+        entry["views"].append({**files, "label": label + (" + grasp" if last and grasp is not None else "")})
+    entry["cap"] = _cap(obs, list(ep.chosen_views), list(ep.view_scores))
+    entry["grasp_drawn"] = grasp is not None
+    return entry
