@@ -537,8 +537,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="write the results website into DIR instead (index.html, plots/, thumbs/; opens from disk, "
                          "no network): leaderboard, pair matrix, plots and every trial (benchmarks.site)")
     ap.add_argument("--thumbnails", metavar="N", type=int, default=None,
-                    help="with --html: re-run N trials per protocol version to draw each method's views (default 2: "
-                         "the first trials where the methods disagree; 0: none; seconds per trial and method)")
+                    help="with --html: re-run N trials per protocol version to draw each method's views: the first "
+                         "trials where the methods disagree (default 0; a re-run costs what the trial cost to run; "
+                         "drawings already in DIR/thumbs for the same records are always shown)")
     ap.add_argument("--trials", metavar="LIST", default=None,
                     help="with --html: re-run exactly these trials for thumbnails, e.g. '37' or '1,5,9' or '0-3'")
     ap.add_argument("--thumbnail-methods", metavar="METHOD", nargs="+", default=None,
@@ -592,7 +593,7 @@ def _html_main(a) -> int:
     from .site.data import parse_trials
 
     try:
-        config = SiteConfig(out=Path(a.html), thumbnails=2 if a.thumbnails is None else a.thumbnails,
+        config = SiteConfig(out=Path(a.html), thumbnails=0 if a.thumbnails is None else a.thumbnails,
                             trials=parse_trials(a.trials) if a.trials is not None else None,
                             methods=a.thumbnail_methods, plots=not a.no_plots,
                             progress=not a.no_progress)

@@ -21,7 +21,6 @@ import pytest
 from PIL import Image
 
 from benchmarks import report
-from benchmarks.host import host_facts, record_bits_key
 from benchmarks.records import read_jsonl
 from benchmarks.site import SiteConfig, SiteError, build_site
 from benchmarks.site.data import disagree, group_data, load_groups, parse_trials
@@ -78,21 +77,29 @@ def test_site_holds_the_reports_figures_and_the_thumbnails(site):
         cap = entry["cap"]
         assert len(cap["xy"]) == len(cap["reachable"]) == 128 and cap["chosen"] == rec["views"]
         assert all(s is None or len(s) == 128 for s in cap["scores"])
-        if record_bits_key(rec) == host_facts()["bits_key"]:  # the host that made the records: the same episode
+        assert entry["host"] in ("same", "other")  # the fixture's records carry host facts
+        if entry["host"] == "same":  # the host that made the records (as the runner keys it): the same episode
             assert entry["differences"] == [], entry["differences"]
             assert entry["rerun"]["outcome"] == rec["outcome"] and entry["rerun"]["views"] == rec["views"]
 
 
 def test_a_second_build_reuses_the_thumbnails(site, tmp_path):
-    """Thumbnails already drawn for the same records are not drawn again (a build without re-running is fast)."""
+    """Thumbnails already drawn for the same records are shown again and not redrawn (a build that re-runs nothing
+    takes seconds); drawings of other records are not shown."""
     out = tmp_path / "again"
     shutil.copytree(site, out)
     before = {p: p.stat().st_mtime_ns for p in (out / "thumbs").rglob("*.jpg")}
-    cfg = SiteConfig(out=out, trials=[0], methods=list(DRAWN), plots=False, progress=False)
-    result = build_site([FIXTURE], cfg)
-    assert result.seconds < 5
-    assert {p: p.stat().st_mtime_ns for p in (out / "thumbs").rglob("*.jpg")} == before
-    assert set(page_data(out / "index.html")["groups"][0]["renders"]["0"]) == set(DRAWN)
+    for cfg in (SiteConfig(out=out, trials=[0], methods=list(DRAWN), plots=False, progress=False),
+                SiteConfig(out=out, plots=False, progress=False)):  # asked for again, or not asked for at all
+        result = build_site([FIXTURE], cfg)
+        assert result.seconds < 5
+        assert {p: p.stat().st_mtime_ns for p in (out / "thumbs").rglob("*.jpg")} == before
+        assert set(page_data(out / "index.html")["groups"][0]["renders"]["0"]) == set(DRAWN)
+    changed = tmp_path / "changed.jsonl"  # trial 0 of random+antipodal recorded otherwise: its drawing is stale
+    changed.write_text("".join(json.dumps({**r, "views": [1, 2]} if (r["method"], r["trial"]) == (DRAWN[0], 0) else r) + "\n"
+                               for r in read_jsonl(FIXTURE)))
+    build_site([changed], SiteConfig(out=out, plots=False, progress=False))
+    assert set(page_data(out / "index.html")["groups"][0]["renders"]["0"]) == {DRAWN[1]}
 
 
 class _Refs(HTMLParser):

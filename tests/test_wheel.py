@@ -38,7 +38,8 @@ def test_wheel_installs_and_runs_outside_the_checkout(tmp_path):
     (whl,) = wheels.glob("activegrasp-*.whl")
     names = zipfile.ZipFile(whl).namelist()
     for must in ("activegrasp_assets/models/ebm.pt", "benchmarks/protocols/quick.toml",
-                 "benchmarks/protocols/paper100.toml", "activegrasp_env/__init__.py"):
+                 "benchmarks/protocols/paper100.toml", "activegrasp_env/__init__.py",
+                 "benchmarks/site/static/index.html", "benchmarks/site/static/site.js", "benchmarks/site/static/site.css"):
         assert must in names, must
     assert sum(n.startswith("activegrasp_assets/scenes/") and n.endswith(".json") for n in names) >= 100
     assert not any(n.startswith(("tests/", "results/", "experiments/")) for n in names)

@@ -1,7 +1,8 @@
 """The results website: ``activegrasp bench report RESULTS --html DIR`` writes a static site that opens from disk.
 
-    activegrasp bench report results/paper100 --html site/              # leaderboard + 2 trials with thumbnails
-    activegrasp bench report results/paper100 --html site/ --trials 37,41 --thumbnails 0   # chosen trials only
+    activegrasp bench report results/paper100 --html site/                     # the page, in seconds
+    activegrasp bench report results/paper100 --html site/ --trials 37         # + trial 37's views, every method
+    activegrasp bench report results/paper100 --html site/ --thumbnails 2 --thumbnail-methods random+ebm fisherrf+ebm
 
 ``DIR/index.html`` holds everything the page needs inline (its CSS, its script and the data as JSON); the plots
 and the view thumbnails lie beside it (``DIR/plots/``, ``DIR/thumbs/``). No server, no network and no CDN: the
@@ -13,7 +14,8 @@ different protocol hashes or package versions are shown apart, never merged):
 * the paired-test matrix (exact McNemar, ``benchmarks.report.paired_comparisons``) as a heat map of SR
   differences, with p-values and the smallest detectable difference; the SR and reliability plots;
 * every trial, every method's outcome, reason and p_S, filterable by outcome and by "methods disagree"; for the
-  trials that were re-rendered (:mod:`benchmarks.site.thumbnails`), each method's views (colour and depth, the
+  trials that were re-rendered (:mod:`benchmarks.site.thumbnails`; ``--thumbnails N``: the first N trials where
+  the methods disagree; ``--trials``: these; drawings of earlier builds are kept and shown), each method's views (colour and depth, the
   target outlined), the candidate cap coloured by the selector's scores and the executed grasp drawn into the
   last view.
 

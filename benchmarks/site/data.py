@@ -110,6 +110,15 @@ def _num(x) -> float | None:
     return float(x) if x is not None and math.isfinite(float(x)) else None
 
 
+def _host_short(records: list[dict]) -> str:
+    """``AMD EPYC [a46277d0be67]``, ``unrecorded`` or ``3 hosts``: the leaderboard's cell (the full line is its tooltip)."""
+    keys = {record_bits_key(r) for r in records}
+    if len(keys) > 1:
+        return f"{len(keys)} hosts"
+    facts = records[0].get("host_facts")
+    return f"{facts.get('cpu_model')} [{next(iter(keys))}]" if facts else "unrecorded"
+
+
 def _host_of(records: list[dict]) -> str:
     keys = {record_bits_key(r) for r in records}
     if len(keys) > 1:
@@ -130,7 +139,7 @@ def group_data(g: Group) -> dict:
             "method": s.method, "trials": s.trials, "protocol_trials": s.protocol_trials, "success": s.success,
             "drop": s.drop, "fail": s.fail, "invalid": s.invalid, "error": s.error, "sr": _num(s.sr),
             "sr_low": _num(s.sr_low), "sr_high": _num(s.sr_high), "ece": _num(s.ece), "ece_n": s.ece_n,
-            "seconds": _num(s.times["total"]), "host": _host_of(mine),
+            "seconds": _num(s.times["total"]), "host": _host_of(mine), "host_short": _host_short(mine),
         })
     pairs = [{"a": p.a, "b": p.b, "paired": p.paired, "only_a": p.only_a, "only_b": p.only_b, "both": p.both,
               "p": _num(p.p_value), "diff": _num(p.difference), "detectable": _num(p.detectable),

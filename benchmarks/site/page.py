@@ -25,9 +25,11 @@ class SiteConfig:
 
     out: Path
     """The site folder (created; ``index.html`` and the ``plots/`` and ``thumbs/`` folders are rewritten)."""
-    thumbnails: int = 2
-    """Trials re-rendered per protocol version when ``trials`` is None: the first ones where the methods disagree
-    (some succeed, some do not), then the first others. 0: none (the page then shows outcomes only)."""
+    thumbnails: int = 0
+    """Trials to re-render per protocol version when ``trials`` is None: the first ones where the methods disagree
+    (some succeed, some do not), then the first others. Re-rendering costs what the trials cost to run (about 7 min
+    for one paper100 trial of 16 methods on 2 cores), so the default is none; drawings already in ``out/thumbs``
+    for the same records are always shown."""
     trials: Sequence[int] | None = None
     """Re-render exactly these trial indices (of every protocol version that has them) instead."""
     methods: Sequence[str] | None = None

@@ -28,7 +28,7 @@ from .data import Group, _slug
 
 COMPARED = ("outcome", "reason", "executed_index", "views")
 """Record fields a re-run must reproduce to count as the same episode (p_S is compared to 1e-6 besides)."""
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 """Bumped when what a cached ``<method>.json`` holds changes (older ones are drawn again)."""
 
 
@@ -137,23 +137,11 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
     renders: dict[str, dict] = {}
     notes: list[str] = []
     by_key = {(r["method"], int(r["trial"])): r for r in group.records}
+    root = out / "thumbs" / group.key
+    for t, m, entry in cached_entries(root, out, by_key):  # drawn by an earlier build, for these very records
+        renders.setdefault(str(t), {})[m] = entry
     order = [m for m in group.methods if methods is None or m in methods]
-    units = [(t, m) for t in trials for m in order if (m, t) in by_key]
-    if not units:
-        return renders, notes
-    todo, root = [], out / "thumbs" / group.key
-    for t, m in units:
-        cached = root / str(t) / f"{_slug(m)}.json"
-        if cached.is_file():
-            try:
-                entry = json.loads(cached.read_text())
-            except ValueError:
-                entry = None
-            if isinstance(entry, dict) and entry.get("stamp") == _stamp(by_key[m, t]) and all(
-                    (out / v[k]).is_file() for v in entry.get("views", []) for k in ("rgb", "depth")):
-                renders.setdefault(str(t), {})[m] = entry
-                continue
-        todo.append((t, m))
+    todo = [(t, m) for t in trials for m in order if (m, t) in by_key and m not in renders.get(str(t), {})]
     if not todo:
         return renders, notes
     worker, trial_list, why = _worker(group)
@@ -164,9 +152,9 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
 
     from ..methods import parse_method
     from ..records import package_version
-    from ..host import host_facts, record_bits_key
+    from ..host import record_bits_key
 
-    here = host_facts().get("bits_key")
+    here = (worker.context.host_facts or {}).get("bits_key")  # as the runner records it (1 torch thread)
     if group.version != package_version():
         notes.append(f"the records were made by version {group.version}, the thumbnails by {package_version()}: "
                      "the re-runs may differ from the records")
@@ -190,12 +178,31 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
             ep = Episode()
             rerun = worker.run(method, trial_list[t], episode=ep)
             entry = _draw(rec, rerun, ep, root / str(t), out, style)
-            entry["host_differs"] = record_bits_key(rec) not in (None, here)
+            key = record_bits_key(rec)
+            entry["host"] = "unrecorded" if key is None else "same" if key == here else "other"
             (root / str(t) / f"{_slug(m)}.json").write_text(json.dumps(entry))
             renders.setdefault(str(t), {})[m] = entry
     finally:
         worker.close()
     return renders, notes
+
+
+def cached_entries(root: Path, out: Path, by_key: dict) -> list[tuple[int, str, dict]]:
+    """(trial, method, page entry) of the drawings under ``root`` that match a record of ``by_key`` ((method, trial)
+    -> record) and whose images are all there; others (older records, another format) are ignored."""
+    found = []
+    for f in sorted(root.glob("*/*.json")) if root.is_dir() else []:
+        try:
+            entry = json.loads(f.read_text())
+            t, m = int(entry["stamp"]["trial"]), entry["stamp"]["method"]
+        except (ValueError, KeyError, TypeError):
+            continue
+        rec = by_key.get((m, t))
+        if rec is None or entry["stamp"] != _stamp(rec) or f.parent.name != str(t) or f.stem != _slug(m):
+            continue
+        if all((out / v[k]).is_file() for v in entry.get("views", []) for k in ("rgb", "depth")):
+            found.append((t, m, entry))
+    return found
 
 
 def _worker(group: Group):

@@ -19,7 +19,7 @@
     ["ci", "SR 95 % CI (Wilson)", (m) => m.sr_low, (m) => m.sr === null ? "-" : pct(m.sr_low) + " \u2013 " + pct(m.sr_high)],
     ["ece", "ECE", (m) => m.ece, (m) => m.ece === null ? "-" : m.ece.toFixed(3) + " (n=" + m.ece_n + ")"],
     ["seconds", "s / trial", (m) => m.seconds, (m) => m.seconds === null ? "-" : m.seconds.toFixed(1)],
-    ["host", "Host", (m) => m.host, (m) => m.host],
+    ["host", "Host", (m) => m.host_short, (m) => m.host_short],
   ];
 
   function el(tag, attrs, ...children) {
@@ -98,7 +98,8 @@
       const tr = el("tr", { "data-method": m.method });
       for (const [key, , , text] of COLUMNS) {
         const td = el("td", { class: key === "method" ? "name" : key === "host" ? "host" : key === "ci" ? "ci" : null,
-                              "data-key": key, text: key === "rank" ? String(i + 1) : text(m) });
+                              "data-key": key, text: key === "rank" ? String(i + 1) : text(m),
+                              title: key === "host" ? m.host : null });
         tr.append(td);
       }
       body.append(tr);
@@ -141,7 +142,7 @@
                  ", both " + p.both + "; SR A - B " + pts(diff) + ", exact McNemar p = " + (p.p === null ? "-" : p.p.toPrecision(3)) +
                  "; detectable difference (power " + g.power + ") " + pts(p.detectable).replace("+", "") +
                  (p.underpowered ? "; underpowered" : ""),
-        }, pts(diff), el("br"), "p " + (p.p === null ? "-" : p.p.toPrecision(2)));
+        }, diff === null ? "-" : (diff >= 0 ? "+" : "") + (100 * diff).toFixed(0), el("br"), p.p === null ? "-" : p.p < 0.001 ? "<.001" : p.p.toFixed(2).replace(/^0/, ""));
         tr.append(td);
       });
       table.append(tr);
@@ -203,9 +204,11 @@
       "; executed grasp " + (run.executed >= 0 ? "#" + run.executed : "none")));
     if (!render) return card;
     if (render.differences && render.differences.length) {
-      card.append(el("div", { class: "differs", text: "Re-run here differs from the record" +
-        (render.host_differs ? " (the records come from another host)" : "") + ": " + render.differences.join("; ") +
-        ". The thumbnails show the re-run." }));
+      const why = { other: " (the record comes from another host: another CPU or library versions)",
+                    unrecorded: " (the record carries no host facts: written before they were kept, maybe by older code or models)",
+                    same: " (on the host that made the record: the code or a model changed since the run)" }[render.host] || "";
+      card.append(el("div", { class: "differs", text: "Re-run here differs from the record" + why + ": " +
+        render.differences.join("; ") + ". The thumbnails show the re-run." }));
     } else {
       card.append(el("div", { class: "same", text: "Re-run here reproduced the record (same views, outcome and p_S)." }));
     }
@@ -303,7 +306,7 @@
     sec.append(el("p", { class: "legend", text: "Hosts that produced these records (bitwise reproducible only on a host of the same key):" }), hosts);
     if (g.pairs.length) {
       sec.append(el("h3", { text: "Paired comparisons (exact McNemar on the trials both ran)" }), pairMatrix(g),
-        el("p", { class: "legend", text: "Cell: SR(A) - SR(B) on the paired trials (green: A better, red: B better) and the exact McNemar p-value. Bold frame: p < " + g.alpha + ". Italic: underpowered (not significant, and the difference is below what these trials detect with power " + g.power + "). Hover a cell for the counts." }));
+        el("p", { class: "legend", text: "Cell: SR(A) - SR(B) on the paired trials in percentage points (green: A better, red: B better) and below it the exact McNemar p-value. Bold frame: p < " + g.alpha + ". Italic: underpowered (not significant, and the difference is below what these trials detect with power " + g.power + "). Hover a cell for the counts." }));
     }
     if (Object.keys(g.plots).length) {
       const plots = el("div", { class: "plots" });
