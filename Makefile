@@ -14,7 +14,7 @@ $(STAMP): setup.cfg setup.py pyproject.toml
 	$(PIP) install --upgrade pip
 	# CPU build of PyTorch first: a bare `torch` requirement would pull a multi-GB CUDA build.
 	$(PIP) install torch==2.13.0
-	$(PIP) install -e '.[test,rl,ray]'
+	$(PIP) install -e '.[test,rl,ray,video]'
 	touch $(STAMP)
 
 venv: $(STAMP)

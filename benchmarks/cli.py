@@ -8,6 +8,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp demo --out out/demo           # a few env episodes and the view sheet
     activegrasp bench world|env|map|views|sampler|rl|energy|reach   # speed and reachability scripts
     activegrasp scenes                        # regenerate the fixed benchmark scene files
+    activegrasp replay --protocol P --method M --trial N --out trial.mp4   # a video of one recorded trial
     activegrasp data generate --out D --scenes N --workers W --seed S   # labelled grasp data
     activegrasp data mine --data D --out D2 --policy ebm-centred        # + the grasps a policy would execute
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
@@ -33,6 +34,7 @@ COMMANDS: dict[str, tuple[str, tuple[str, ...], str]] = {
     "verify": ("activegrasp_env.assets", ("verify",), "check a local copy of the object files"),
     "demo": ("benchmarks.demo", (), "run a few env episodes and write the view sheet"),
     "scenes": ("benchmarks.make_scenes", (), "regenerate the fixed benchmark scene files"),
+    "replay": ("benchmarks.replay", (), "a video (.mp4 or .gif) of one trial: its views and its grasp"),
 }
 """subcommand -> (module, arguments put before the user's, help)."""
 

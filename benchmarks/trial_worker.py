@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import time
 import traceback
-from typing import Any
+from typing import Any, Callable
 
 from policies.episode import Episode, play_episode
 
@@ -75,10 +75,14 @@ class TrialWorker:
 
             torch.set_num_threads(self._old_threads)
 
-    def run(self, method: Method | dict, trial: Trial | dict, episode: Episode | None = None) -> dict:
-        """One trial of one method -> its JSON-safe record. ``episode``: an :class:`~policies.episode.Episode` to
-        fill (its final observation, grasps and the selector's scores: what ``benchmarks.site`` draws from a
-        re-run trial); the record does not depend on it."""
+    def run(self, method: Method | dict, trial: Trial | dict, episode: Episode | None = None,
+            on_reset: Callable[[Any, dict, dict], None] | None = None,
+            on_view: Callable[[int, dict], None] | None = None) -> dict:
+        """One trial of one method -> its JSON-safe record. For a caller that watches a re-run trial
+        (``benchmarks.site``, ``activegrasp replay``), none of which changes the record: ``episode``, an
+        :class:`~policies.episode.Episode` to fill (final observation, grasps, the selector's scores);
+        ``on_reset(env, observation, info)`` after the reset and its checks; ``on_view(index, step_info)`` after
+        each view (:func:`~policies.episode.play_episode`)."""
         method = method if isinstance(method, Method) else Method(**method)
         trial = trial if isinstance(trial, Trial) else Trial(**trial)
         t_start = time.perf_counter()
@@ -92,6 +96,8 @@ class TrialWorker:
                                    f"protocol expected {trial.target_name!r} (scene file changed?)")
             rec["num_reachable_candidates"] = int(info["num_reachable_candidates"])
             rec["renderer"] = env.unwrapped.world_config.camera.renderer
+            if on_reset is not None:
+                on_reset(env, _obs, info)
 
         try:
             t = time.perf_counter()
@@ -109,7 +115,7 @@ class TrialWorker:
                 ep.timings = {"table": time.perf_counter() - t}
             else:
                 play_episode(env, selector, policy, seed=trial.seed, options={"scene": scene, "target": trial.target},
-                             episode=ep, on_reset=check_reset)
+                             episode=ep, on_reset=check_reset, on_view=on_view)
                 end = ep.end
                 rec.update(outcome=end["outcome"], reason=end["outcome_reason"],
                            executed_index=int(end["executed_index"]), p_success=ep.executed_p_success,

@@ -1,0 +1,67 @@
+"""``activegrasp replay``: a video of one trial, re-run with the runner's trial worker, compared with its record."""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from benchmarks import cli
+from benchmarks.records import read_jsonl
+from benchmarks.replay import ReplayConfig, ReplayError, replay
+
+FIXTURE = Path(__file__).resolve().parent / "fixtures" / "site" / "quick.jsonl"
+HAVE_FFMPEG = all(importlib.util.find_spec(m) for m in ("imageio", "imageio_ffmpeg"))
+
+
+def _frames(path: Path) -> list[np.ndarray]:
+    if path.suffix == ".gif":
+        with Image.open(path) as im:
+            out = []
+            for i in range(im.n_frames):
+                im.seek(i)
+                out.append(np.asarray(im.convert("RGB")))
+            return out
+    import imageio.v2 as imageio
+
+    with imageio.get_reader(path) as r:
+        return [np.asarray(f) for f in r]
+
+
+def test_replay_of_a_recorded_trial(tmp_path, capsys):
+    out = tmp_path / ("trial0.mp4" if HAVE_FFMPEG else "trial0.gif")
+    cfg = ReplayConfig(fps=5, size=(256, 256), sim_seconds_per_frame=0.5, hold_s=1.0)
+    res = replay("quick", "random+antipodal", 0, out, results=FIXTURE, config=cfg)
+    rec = next(r for r in read_jsonl(FIXTURE) if r["method"] == "random+antipodal" and r["trial"] == 0)
+    assert res.recorded == rec
+    if res.record["host_facts"]["bits_key"] == rec["host_facts"]["bits_key"]:  # the host that made it: the same episode
+        assert res.differences == [], res.differences
+    frames = _frames(out)
+    assert len(frames) == res.frames >= 8  # after the reset, the views' motions, the grasp, and the held last frame
+    h, w = frames[0].shape[:2]
+    assert (w % 16, h % 16) == (0, 0) and w >= 256 + 64 and h >= 256
+    moving = [np.abs(a.astype(int) - b.astype(int)).mean() for a, b in zip(frames, frames[1:])]
+    assert max(moving) > 1.0  # the arm moves: not one picture repeated
+    assert moving[-1] < 0.5  # the held last frame
+
+
+def test_replay_bad_input_is_named(tmp_path, capsys):
+    for argv, msg in ((["--out", str(tmp_path / "a.avi")], "must end in .mp4 or .gif"),
+                      (["--out", str(tmp_path / "a.gif"), "--trial", "4"], "has trials 0 to 3"),
+                      (["--out", str(tmp_path / "a.gif"), "--method", "random+antipdal"], "unknown grasp policy"),
+                      (["--out", str(tmp_path / "a.gif"), "--protocol", "quik"], "unknown protocol 'quik'")):
+        base = {"--protocol": "quick", "--method": "random+antipodal", "--trial": "0"}
+        args = []
+        for k, v in base.items():
+            if k not in argv:
+                args += [k, v]
+        assert cli.main(["replay", *args, *argv]) == 2
+        assert msg in capsys.readouterr().err
+    with pytest.raises(ReplayError, match="fps must be an integer"):
+        ReplayConfig(fps=0)
+    assert cli.main(["replay", "--protocol", "quick", "--method", "random+antipodal", "--trial", "0", "--out",
+                     str(tmp_path / "a.gif"), "--size", "160x120"]) == 2
+    assert "each in [256, 1920]" in capsys.readouterr().err
+    assert not (tmp_path / "a.gif").exists()
