@@ -64,6 +64,17 @@ class Episode:
         return float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None
 
 
+def _scores_copy(scores) -> np.ndarray | None:
+    """A float copy of a selector's ``last_scores``, or None (none kept, or not a 1-D array of numbers)."""
+    if scores is None:
+        return None
+    try:
+        a = np.array(scores, dtype=np.float64, copy=True)
+    except (TypeError, ValueError):
+        return None
+    return a if a.ndim == 1 else None
+
+
 def play_episode(env, selector, grasp_policy, *, seed: int | None = None, options: dict | None = None,
                  reset_selector: bool = True, episode: Episode | None = None,
                  on_reset: Callable[[dict, dict], None] | None = None,
@@ -92,8 +103,7 @@ def play_episode(env, selector, grasp_policy, *, seed: int | None = None, option
         t = time.perf_counter()
         idx = int(selector.select(obs))
         t_["select"].append(time.perf_counter() - t)
-        scores = getattr(selector, "last_scores", None)
-        ep.view_scores.append(None if scores is None else np.array(scores, dtype=np.float64, copy=True))
+        ep.view_scores.append(_scores_copy(getattr(selector, "last_scores", None)))
         ep.stage = "view_step"
         t = time.perf_counter()
         obs, _, terminated, _, step = env.step((0, idx))
