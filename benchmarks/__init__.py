@@ -16,7 +16,13 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``records``               the results format: the record schema, reading (one rule for a torn line), appending
 ``host``                  the host facts a record carries and the key that says which hosts agree bit for bit
 ``stats``                 Wilson intervals, the exact McNemar test and its power, ECE
-``report``                tables, plots and the leaderboard of results; ``bench report``
+``summaries``             per-method summaries (SR, Wilson interval, ECE, times) and paired comparisons of records
+``report``                tables, CSV and the leaderboard of results; ``bench report`` (``--html``: the website)
+``plots``                 the report's PNG plots: SR with intervals, reliability diagrams, time per stage
+``site/data``             the results website: records -> the page's data, grouped by protocol version
+``site/thumbnails``       the website's thumbnails: recorded trials re-run, their views, caps and grasps drawn
+``site/page``             the website's folder: ``index.html`` (style, script, data inline), plots, thumbnails
+``replay``                ``activegrasp replay``: a video of one trial through its views and its grasp
 ``view_stats``            which views each method chose, from the records
 ``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots
 ``view_table_cli``        ``bench table``: build a table through the runner, print its figures and offline scores

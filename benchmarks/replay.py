@@ -11,13 +11,15 @@ sees at that moment, colour above depth, the target outlined as in the demo's vi
 the last view with the executed grasp drawn in and the outcome. Frames are taken every
 ``ReplayConfig.sim_seconds_per_frame`` of simulated time after the reset (the views' arm motions and the grasp).
 
-``.gif`` is written with Pillow; ``.mp4`` (H.264) with imageio's ffmpeg plugin (``pip install
+``.gif`` is written with Pillow; ``.mp4`` (H.264) by the ffmpeg binary of imageio-ffmpeg (``pip install
 'activegrasp[video]'``). With the trial's record (``--results``, default ``results/<protocol>``), the re-run's
 outcome, views and p_S are compared with it.
 """
 from __future__ import annotations
 
 import argparse
+import re
+import subprocess
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -214,13 +216,21 @@ def replay(protocol: str, method: str, trial: int, out: str | Path, results: str
     return ReplayResult(out, len(rec_frames.frames), rerun, recorded, compare(recorded, rerun) if recorded else [])
 
 
-def _check_ffmpeg() -> None:
+def ffmpeg_exe() -> str:
+    """The ffmpeg binary that imageio-ffmpeg ships (or the one it finds); ReplayError saying how to get it."""
     try:
-        import imageio.v2  # noqa: F401
-        import imageio_ffmpeg  # noqa: F401
+        import imageio_ffmpeg
     except ImportError:
-        raise ReplayError("an .mp4 needs imageio and its ffmpeg plugin: pip install 'activegrasp[video]' (or "
-                          "write a .gif, which needs only Pillow)") from None
+        raise ReplayError("an .mp4 needs imageio-ffmpeg: pip install 'activegrasp[video]' (or write a .gif, which "
+                          "needs only Pillow)") from None
+    try:
+        return imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as e:
+        raise ReplayError(f"imageio-ffmpeg finds no ffmpeg binary ({e}); reinstall it, or write a .gif") from None
+
+
+def _check_ffmpeg() -> None:
+    ffmpeg_exe()
 
 
 def _write(frames: list[np.ndarray], out: Path, fps: int) -> None:
@@ -231,12 +241,34 @@ def _write(frames: list[np.ndarray], out: Path, fps: int) -> None:
         imgs = [Image.fromarray(f).quantize(colors=256, method=Image.Quantize.MEDIANCUT) for f in frames]
         imgs[0].save(out, save_all=True, append_images=imgs[1:], duration=round(1000 / fps), loop=0, optimize=True)
         return
-    import imageio.v2 as imageio
+    # ffmpeg reads the raw RGB frames on stdin (imageio-ffmpeg's binary; run directly, so its pipes are closed here)
+    cmd = [ffmpeg_exe(), "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{w}x{h}",
+           "-r", str(fps), "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p", "-crf", "23",
+           "-movflags", "+faststart", str(out)]
+    done = subprocess.run(cmd, input=b"".join(np.ascontiguousarray(f, dtype=np.uint8).tobytes() for f in frames),
+                          capture_output=True)
+    if done.returncode:
+        raise ReplayError(f"ffmpeg could not write {out}: {done.stderr.decode(errors='replace')[-500:]}")
 
-    with imageio.get_writer(out, fps=fps, codec="libx264", quality=7, pixelformat="yuv420p",
-                            macro_block_size=16) as writer:
-        for f in frames:
-            writer.append_data(f)
+
+def read_video(path: str | Path) -> list[np.ndarray]:
+    """The frames of a video this module wrote (.gif with Pillow, .mp4 decoded by ffmpeg), as (H, W, 3) uint8."""
+    path = Path(path)
+    if path.suffix.lower() == ".gif":
+        with Image.open(path) as im:
+            out = []
+            for i in range(im.n_frames):
+                im.seek(i)
+                out.append(np.asarray(im.convert("RGB")))
+            return out
+    probe = subprocess.run([ffmpeg_exe(), "-i", str(path)], capture_output=True, text=True)
+    m = re.search(r"Video:.*?, (\d+)x(\d+)", probe.stderr)
+    if not m:
+        raise ReplayError(f"{path}: ffmpeg finds no video stream")
+    w, h = int(m[1]), int(m[2])
+    raw = subprocess.run([ffmpeg_exe(), "-loglevel", "error", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+                         capture_output=True, check=True).stdout
+    return list(np.frombuffer(raw, dtype=np.uint8).reshape(-1, h, w, 3))
 
 
 def _size(text: str) -> tuple[int, int]:

@@ -27,23 +27,15 @@ import csv
 import math
 import sys
 from collections import Counter
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Sequence
-
-import numpy as np
+from typing import Sequence
 
 from . import records as records_io
-from .host import describe, record_bits_key
+from .plots import RELIABILITY_COLUMNS, plot_all  # noqa: F401  (the report's API since 0.1)
 from .stats import (ALPHA, ECE_BINS, POWER, detectable_difference, expected_calibration_error,  # noqa: F401
                     mcnemar_exact, wilson)
-
-OUTCOMES = ("success", "drop", "fail", "invalid")
-RELIABILITY_COLUMNS = 4
-"""Reliability diagrams per row of the figure (more methods wrap onto further rows)."""
-STAGES = (("reset", "reset"), ("select", "view selection"), ("view_step", "view motion"),
-          ("grasp_decision", "grasp decision"), ("grasp_execution", "grasp execution"))
-"""(timings key, label) of the stages of a trial, in order."""
+from .summaries import (OUTCOMES, STAGES, MethodSummary, PairComparison, _stage_seconds, hosts_markdown,  # noqa: F401
+                        latest, method_order, paired_comparisons, summarize)
 
 
 class ReportError(ValueError):
@@ -67,11 +59,6 @@ def result_files(path: str | Path) -> list[Path]:
         raise ReportError(str(e)) from None
 
 
-def latest(records: Iterable[dict]) -> list[dict]:
-    """One record per (method, trial): the last one (a retried error is superseded), in first-seen order."""
-    return list(records_io.latest_records(records).values())
-
-
 def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
     """protocol name -> its records (latest per key) over the given folders/files."""
     by_proto: dict[str, list[dict]] = {}
@@ -86,125 +73,6 @@ def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
                                       "move other JSONL files out of it, or pass the results files themselves")
                 by_proto.setdefault(r["protocol"], []).append(r)
     return {k: latest(v) for k, v in by_proto.items()}
-
-
-# -------------------------------------------------------------------------------------------------- summaries
-@dataclass
-class MethodSummary:
-    """One row of the table."""
-
-    method: str
-    trials: int
-    """Records (errors included)."""
-    success: int
-    drop: int
-    fail: int
-    invalid: int
-    error: int
-    sr: float
-    """success / (trials - error)."""
-    sr_low: float
-    sr_high: float
-    ece: float
-    """NaN when no executed grasp has a probability."""
-    ece_n: int
-    """Executed grasps with a probability."""
-    mean_p_success: float
-    protocol_trials: int | None
-    times: dict
-    """stage -> mean seconds per trial (over non-error trials), plus ``total``."""
-
-
-def method_order(records: Iterable[dict], methods: Sequence[str] | None = None) -> list[str]:
-    seen = list(dict.fromkeys(r["method"] for r in records))
-    if methods:
-        return [m for m in methods if m in seen] + [m for m in seen if m not in methods]
-    return seen
-
-
-def summarize(records: Sequence[dict], methods: Sequence[str] | None = None) -> list[MethodSummary]:
-    """A :class:`MethodSummary` per method (in ``methods`` order, then first-seen)."""
-    rows = []
-    for m in method_order(records, methods):
-        mine = [r for r in records if r["method"] == m]
-        counts = {o: sum(r["outcome"] == o for r in mine) for o in (*OUTCOMES, "error")}
-        ran = [r for r in mine if r["outcome"] != "error"]
-        n = len(ran)
-        lo, hi = wilson(counts["success"], n)
-        conf = [(float(r["p_success"]), r["outcome"] == "success") for r in ran if r.get("p_success") is not None]
-        e = expected_calibration_error([c for c, _ in conf], [s for _, s in conf]) if conf else float("nan")
-        times = {}
-        for key, _ in STAGES:
-            vals = [_stage_seconds(r, key) for r in ran]
-            times[key] = float(np.mean(vals)) if vals else float("nan")
-        walls = [float(r["wall_s"]) for r in ran if r.get("wall_s") is not None]
-        times["total"] = float(np.mean(walls)) if walls else float("nan")
-        totals = {r.get("protocol_trials") for r in mine}
-        rows.append(MethodSummary(m, len(mine), counts["success"], counts["drop"], counts["fail"], counts["invalid"],
-                                  counts["error"], counts["success"] / n if n else float("nan"), lo, hi, e, len(conf),
-                                  float(np.mean([c for c, _ in conf])) if conf else float("nan"),
-                                  totals.pop() if len(totals) == 1 else None, times))
-    return rows
-
-
-def _stage_seconds(r: dict, key: str) -> float:
-    v = (r.get("timings") or {}).get(key)
-    if v is None:
-        return 0.0
-    return float(sum(v)) if isinstance(v, list) else float(v)
-
-
-@dataclass
-class PairComparison:
-    a: str
-    b: str
-    paired: int
-    """Trials both methods ran without error."""
-    only_a: int
-    only_b: int
-    both: int
-    p_value: float
-
-    @property
-    def discordance(self) -> float:
-        """The share of paired trials where exactly one method succeeds."""
-        return (self.only_a + self.only_b) / self.paired if self.paired else float("nan")
-
-    @property
-    def difference(self) -> float:
-        """SR(a) - SR(b) on the paired trials."""
-        return (self.only_a - self.only_b) / self.paired if self.paired else float("nan")
-
-    @property
-    def detectable(self) -> float:
-        """The smallest SR difference these trials detect (exact McNemar, alpha = ``stats.ALPHA``, power
-        ``stats.POWER``) at the observed discordance rate; ``nan`` when none can be."""
-        if not self.paired or not (self.only_a + self.only_b):
-            return float("nan")
-        return detectable_difference(self.paired, self.discordance)
-
-    @property
-    def underpowered(self) -> bool:
-        """Not significant at ``stats.ALPHA`` and the observed difference is below what the trials can detect
-        (or none can be detected): a tie that is no evidence of equality."""
-        mdd = self.detectable
-        return self.p_value >= ALPHA and (not math.isfinite(mdd) or abs(self.difference) < mdd)
-
-
-def paired_comparisons(records: Sequence[dict], methods: Sequence[str] | None = None) -> list[PairComparison]:
-    """Exact McNemar between every pair of methods, on the trials both ran."""
-    ok = {(r["method"], int(r["trial"])): r["outcome"] == "success" for r in records if r["outcome"] != "error"}
-    order = method_order(records, methods)
-    trials = sorted({t for _, t in ok})
-    out = []
-    for i, a in enumerate(order):
-        for b in order[i + 1:]:
-            common = [t for t in trials if (a, t) in ok and (b, t) in ok]
-            only_a = sum(ok[(a, t)] and not ok[(b, t)] for t in common)
-            only_b = sum(ok[(b, t)] and not ok[(a, t)] for t in common)
-            both = sum(ok[(a, t)] and ok[(b, t)] for t in common)
-            out.append(PairComparison(a, b, len(common), only_a, only_b, both, mcnemar_exact(only_a, only_b)))
-    return out
 
 
 # ------------------------------------------------------------------------------------------------------ Markdown
@@ -298,91 +166,6 @@ def _csv(x: float) -> str:
     return "" if x is None or not math.isfinite(x) else repr(float(x))
 
 
-# -------------------------------------------------------------------------------------------------------- plots
-def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequence[str] | None = None) -> list[Path]:
-    """The SR, reliability and time plots of one protocol; returns the files written."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rows = summarize(records, methods)
-    written = []
-    names = [s.method for s in rows]
-    y = np.arange(len(rows))
-
-    fig, ax = plt.subplots(figsize=(7, 0.5 * len(rows) + 1.4))
-    sr = np.array([s.sr for s in rows]) * 100
-    lo = np.array([s.sr_low for s in rows]) * 100
-    hi = np.array([s.sr_high for s in rows]) * 100
-    ax.barh(y, np.nan_to_num(sr), color="tab:blue", alpha=0.75)
-    ax.errorbar(np.nan_to_num(sr), y, xerr=[np.nan_to_num(sr - lo), np.nan_to_num(hi - sr)], fmt="none", ecolor="k", capsize=4)
-    for yi, s in zip(y, rows):
-        ax.text(101, yi, f"{s.success}/{s.trials - s.error}", va="center", fontsize=8)
-    ax.set_yticks(y, names)
-    ax.invert_yaxis()
-    ax.set_xlim(0, 112)
-    ax.set_xlabel("success rate (%), 95 % Wilson interval")
-    ax.set_title(f"{stem}: success rate per method")
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / f"{stem}_sr.png"))
-    plt.close(fig)
-
-    prob = [s for s in rows if s.ece_n > 0]
-    if prob:
-        ncol = min(len(prob), RELIABILITY_COLUMNS)
-        nrow = -(-len(prob) // ncol)
-        fig, axes = plt.subplots(nrow, ncol, figsize=(3.3 * ncol, 3.4 * nrow), squeeze=False)
-        for ax in axes.flat[len(prob):]:  # a grid's unused panels
-            ax.set_axis_off()
-        edges = np.linspace(0, 1, ECE_BINS + 1)
-        for ax, s in zip(axes.flat, prob):
-            conf = np.array([float(r["p_success"]) for r in records if r["method"] == s.method
-                             and r["outcome"] != "error" and r.get("p_success") is not None])
-            ok = np.array([r["outcome"] == "success" for r in records if r["method"] == s.method
-                           and r["outcome"] != "error" and r.get("p_success") is not None], dtype=float)
-            idx = np.minimum((conf * ECE_BINS).astype(int), ECE_BINS - 1)
-            acc = np.array([ok[idx == b].mean() if (idx == b).any() else np.nan for b in range(ECE_BINS)])
-            cnt = np.array([(idx == b).sum() for b in range(ECE_BINS)])
-            ax.bar(edges[:-1], np.nan_to_num(acc), width=1 / ECE_BINS, align="edge", color="tab:blue", alpha=0.75,
-                   edgecolor="k", linewidth=0.5, label="success rate")
-            ax.plot([0, 1], [0, 1], "k--", linewidth=1, label="calibrated")
-            for b in np.flatnonzero(cnt):  # grasps per bin, at the foot of its bar
-                ax.text(edges[b] + 0.5 / ECE_BINS, 0.015, str(cnt[b]), ha="center", fontsize=6, color="w" if acc[b] > 0.05 else "k")
-            ax.set_xlim(0, 1)
-            ax.set_ylim(0, 1)
-            ax.set_xlabel("predicted p_S of the executed grasp")
-            ax.set_ylabel("observed success")
-            ax.set_title(f"{s.method}\nECE {s.ece:.3f} (n={s.ece_n})", fontsize=9)
-        axes[0][0].legend(fontsize=7, loc="upper left")
-        fig.tight_layout()
-        written.append(_save(fig, out_dir / f"{stem}_reliability.png"))
-        plt.close(fig)
-
-    fig, ax = plt.subplots(figsize=(8, 0.5 * len(rows) + 2.0))
-    left = np.zeros(len(rows))
-    for (key, label), color in zip(STAGES, ("tab:gray", "tab:orange", "tab:green", "tab:purple", "tab:red")):
-        vals = np.nan_to_num(np.array([s.times[key] for s in rows]))
-        ax.barh(y, vals, left=left, color=color, label=label)
-        left += vals
-    ax.set_yticks(y, names)
-    ax.invert_yaxis()
-    ax.set_xlabel("mean seconds per trial")
-    ax.set_title(f"{stem}: time per stage")
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(rows) < 3 else -0.15), ncol=len(STAGES),
-              frameon=False)
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / f"{stem}_times.png"))
-    plt.close(fig)
-    return written
-
-
-def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    return path
-
-
 # -------------------------------------------------------------------------------------------------- leaderboard
 def merge_for_leaderboard(folders: Sequence[str | Path]) -> tuple[list[dict], dict[str, str]]:
     """All records of several result folders, checked to be one protocol (name and hash) and one package
@@ -406,21 +189,6 @@ def merge_for_leaderboard(folders: Sequence[str | Path]) -> tuple[list[dict], di
         desc = "; ".join(f"{where}: protocol {p!r} (hash {h}), version {v}" for (p, h, v), where in seen.items())
         raise ReportError(f"refusing to merge runs of different protocols or package versions: {desc}")
     return latest(records), source
-
-
-def hosts_markdown(records: Sequence[dict]) -> str:
-    """Which hosts produced the records (one line per bit-compatibility key, with its records and methods)."""
-    groups: dict[str | None, list[dict]] = {}
-    for r in records:
-        groups.setdefault(record_bits_key(r), []).append(r)
-    items = sorted(groups.items(), key=lambda kv: -len(kv[1]))
-    lines = ["Hosts that produced these records (records are bitwise reproducible only on a host of the same key; "
-             "docs/benchmark.md, \"Across hosts\"):", ""]
-    for key, recs in items:
-        methods = sorted({r["method"] for r in recs})
-        lines.append(f"- {describe(recs[0].get('host_facts'))}: {len(recs)} record(s), "
-                     f"{'all methods' if len(items) == 1 else ', '.join(methods)}")
-    return "\n".join(lines) + "\n"
 
 
 def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str:

@@ -6,28 +6,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
 
 from benchmarks import cli
 from benchmarks.records import read_jsonl
-from benchmarks.replay import ReplayConfig, ReplayError, replay
+from benchmarks.replay import ReplayConfig, ReplayError, read_video, replay
 
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "site" / "quick.jsonl"
-HAVE_FFMPEG = all(importlib.util.find_spec(m) for m in ("imageio", "imageio_ffmpeg"))
-
-
-def _frames(path: Path) -> list[np.ndarray]:
-    if path.suffix == ".gif":
-        with Image.open(path) as im:
-            out = []
-            for i in range(im.n_frames):
-                im.seek(i)
-                out.append(np.asarray(im.convert("RGB")))
-            return out
-    import imageio.v2 as imageio
-
-    with imageio.get_reader(path) as r:
-        return [np.asarray(f) for f in r]
+HAVE_FFMPEG = importlib.util.find_spec("imageio_ffmpeg") is not None
 
 
 def test_replay_of_a_recorded_trial(tmp_path, capsys):
@@ -38,7 +23,7 @@ def test_replay_of_a_recorded_trial(tmp_path, capsys):
     assert res.recorded == rec
     if res.record["host_facts"]["bits_key"] == rec["host_facts"]["bits_key"]:  # the host that made it: the same episode
         assert res.differences == [], res.differences
-    frames = _frames(out)
+    frames = read_video(out)
     assert len(frames) == res.frames >= 8  # after the reset, the views' motions, the grasp, and the held last frame
     h, w = frames[0].shape[:2]
     assert (w % 16, h % 16) == (0, 0) and w >= 256 + 64 and h >= 256

@@ -11,7 +11,7 @@ different protocol hashes or package versions are shown apart, never merged):
 
 * the leaderboard (sortable): SR with its Wilson interval, Drop / Fail / Invalid / Error, ECE, seconds per trial,
   host; the protocol hash and version above it;
-* the paired-test matrix (exact McNemar, ``benchmarks.report.paired_comparisons``) as a heat map of SR
+* the paired-test matrix (exact McNemar, ``benchmarks.summaries.paired_comparisons``) as a heat map of SR
   differences, with p-values and the smallest detectable difference; the SR and reliability plots;
 * every trial, every method's outcome, reason and p_S, filterable by outcome and by "methods disagree"; for the
   trials that were re-rendered (:mod:`benchmarks.site.thumbnails`; ``--thumbnails N``: the first N trials where

@@ -2,8 +2,9 @@
 
 Records are grouped by **protocol version**: (protocol name, protocol hash, package version). Two groups of the
 same protocol name are two sections of the page, never one table: their trials differ (a changed scene, target
-or setting changes the hash) or the code that ran them does. The statistics are those of :mod:`benchmarks.report`
-(:func:`~benchmarks.report.summarize`, :func:`~benchmarks.report.paired_comparisons`); nothing is recomputed here.
+or setting changes the hash) or the code that ran them does. The statistics are those of the report
+(:func:`benchmarks.summaries.summarize`, :func:`benchmarks.summaries.paired_comparisons`); nothing is recomputed
+here.
 """
 from __future__ import annotations
 
@@ -14,8 +15,9 @@ from pathlib import Path
 from typing import Sequence
 
 from .. import records as records_io
-from .. import report
+from .. import summaries
 from ..host import describe, record_bits_key
+from ..stats import ALPHA, POWER
 
 
 class SiteError(ValueError):
@@ -30,7 +32,7 @@ class Group:
     protocol_hash: str | None
     version: str | None
     records: list[dict]
-    """Latest record per (method, trial) (:func:`benchmarks.report.latest`)."""
+    """Latest record per (method, trial) (:func:`benchmarks.summaries.latest`)."""
     files: list[str] = field(default_factory=list)
 
     @property
@@ -93,7 +95,7 @@ def load_groups(paths: Sequence[str | Path]) -> tuple[list[Group], list[str]]:
                         "`activegrasp bench run` results")
     out = list(groups.values())
     for g in out:
-        g.records = report.latest(g.records)
+        g.records = summaries.latest(g.records)
     names: dict[str, list[Group]] = {}
     for g in out:
         names.setdefault(g.protocol, []).append(g)
@@ -130,7 +132,7 @@ def _host_of(records: list[dict]) -> str:
 def group_data(g: Group) -> dict:
     """The page's data of one group: leaderboard rows, pairs and the trials (without renders or plots)."""
     recs = g.records
-    rows = report.summarize(recs)
+    rows = summaries.summarize(recs)
     head = recs[0]
     methods = []
     for s in rows:
@@ -143,7 +145,7 @@ def group_data(g: Group) -> dict:
         })
     pairs = [{"a": p.a, "b": p.b, "paired": p.paired, "only_a": p.only_a, "only_b": p.only_b, "both": p.both,
               "p": _num(p.p_value), "diff": _num(p.difference), "detectable": _num(p.detectable),
-              "underpowered": bool(p.underpowered)} for p in report.paired_comparisons(recs)]
+              "underpowered": bool(p.underpowered)} for p in summaries.paired_comparisons(recs)]
     order = [s.method for s in rows]
     by_trial: dict[int, dict] = {}
     for r in recs:
@@ -159,8 +161,8 @@ def group_data(g: Group) -> dict:
     return {
         "key": g.key, "title": g.title, "protocol": g.protocol, "protocol_hash": g.protocol_hash, "version": g.version,
         "renderer": head.get("renderer"), "protocol_trials": head.get("protocol_trials"), "files": g.files,
-        "hosts": report.hosts_markdown(recs).splitlines()[2:], "methods": methods, "order": order, "pairs": pairs,
-        "alpha": report.ALPHA, "power": report.POWER, "trials": trials, "plots": {}, "renders": {}, "notes": [],
+        "hosts": summaries.hosts_markdown(recs).splitlines()[2:], "methods": methods, "order": order, "pairs": pairs,
+        "alpha": ALPHA, "power": POWER, "trials": trials, "plots": {}, "renders": {}, "notes": [],
     }
 
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from .. import report
+from ..plots import plot_all
 from .data import SiteError, group_data, load_groups, trials_to_render
 from .thumbnails import ThumbnailStyle, render_group
 
@@ -36,7 +36,7 @@ class SiteConfig:
     """Re-render only these methods' runs (default: every method of the chosen trials); the page still lists
     every method's outcome."""
     plots: bool = True
-    """Draw the SR and reliability plots (``benchmarks.report.plot_all``)."""
+    """Draw the SR and reliability plots (``benchmarks.plots.plot_all``)."""
     style: ThumbnailStyle = field(default_factory=ThumbnailStyle)
     progress: bool = True
     """A tqdm bar on stderr while trials are re-rendered."""
@@ -73,7 +73,7 @@ def build_site(paths: Sequence[str | Path], config: SiteConfig) -> SiteResult:
     for g in groups:
         data = group_data(g)
         if config.plots:
-            for f in report.plot_all(g.records, out / "plots", g.key):
+            for f in plot_all(g.records, out / "plots", g.key):
                 kind = f.stem.rsplit("_", 1)[-1]
                 data["plots"][kind] = f.relative_to(out).as_posix()
         chosen = trials_to_render(data, config.thumbnails, config.trials)
