@@ -29,7 +29,7 @@ SECONDS = {
     "test_env.py::test_random_agent_never_crashes": 21,
     "test_runner.py::test_quick_protocol_end_to_end": 20,
     "test_site.py::test_site_holds_the_reports_figures_and_the_thumbnails": 12,
-    "test_site.py::test_the_page_in_headless_chromium": 10,
+    "test_site.py::test_the_page_in_headless_chromium": 7,
     "test_replay.py::test_replay_of_a_recorded_trial": 9,
     "test_runner.py::test_kill_minus_9_and_resume": 20,
     "test_bad_input.py::test_fuzz_random_actions_and_resets[ActiveGrasp-Procedural-v0]": 20,

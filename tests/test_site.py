@@ -286,20 +286,15 @@ def _dom(exe: str, tmp: Path, index: Path, state: str) -> _Dom:
 
 def test_the_page_in_headless_chromium(site, chromium, tmp_path):
     index = site / "index.html"
-    by_name = _dom(chromium, tmp_path, index, "#sort=method&dir=asc")
     names = [m["method"] for m in page_data(index)["groups"][0]["methods"]]
-    assert by_name.methods == sorted(names) and by_name.sorted == {"method": "ascending"}
-    desc = _dom(chromium, tmp_path, index, "#sort=method&dir=desc")
-    assert desc.methods == sorted(names, reverse=True) and desc.sorted == {"method": "descending"}
-    by_ece = _dom(chromium, tmp_path, index, "#sort=ece&dir=desc")
-    assert by_ece.methods[0] == "random+ebm"  # the one method with an ECE; the others (none) sort last
+    by_name = _dom(chromium, tmp_path, index, "#sort=method&dir=desc")  # the state in the URL is applied on load
+    assert by_name.methods == sorted(names, reverse=True) and by_name.sorted == {"method": "descending"}
     # the thumbnails of trial 0: 2 methods x 4 views x (colour, depth), each loaded from disk
     assert len(by_name.thumbs) == 16 and all(t.get("data-loaded") == "1" for t in by_name.thumbs), by_name.thumbs[:2]
     assert all(not t["src"].startswith(("/", "file:", "http")) for t in by_name.thumbs)
     assert [t["data-trial"] for t in by_name.trials] == ["0", "1", "2", "3"] and by_name.count == "4 of 4 trials shown"
-    drops = _dom(chromium, tmp_path, index, "#outcome=drop")
-    assert drops.count == "0 of 4 trials shown" and "hidden" in drops.trials[0]["class"]
-    assert _dom(chromium, tmp_path, index, "#outcome=success&method=random%2Bebm").count == "4 of 4 trials shown"
+    drops = _dom(chromium, tmp_path, index, "#outcome=drop&method=random%2Bebm")
+    assert drops.count == "0 of 4 trials shown" and all("hidden" in t["class"] for t in drops.trials)
     shot = tmp_path / "page.png"
     _browser(chromium, tmp_path, f"--screenshot={shot}", "--window-size=1280,1800", "--hide-scrollbars", index.resolve().as_uri())
     with Image.open(shot) as im:
@@ -308,6 +303,130 @@ def test_the_page_in_headless_chromium(site, chromium, tmp_path):
     colours = {tuple(c) for c in px[::4, ::4].reshape(-1, 3)}
     assert len(colours) > 500  # text, plots and thumbnails, not a blank page
     assert (np.abs(px.astype(int) - [0xcd, 0xec, 0xcd]).sum(axis=2) < 6).sum() > 500  # the green success cells
+
+
+class _DevTools:
+    """A page in headless Chromium driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: JSON
+    messages ended by NUL, Chromium reading fd 3 and writing fd 4): real mouse clicks, then the DOM read back."""
+
+    def __init__(self, exe: str, tmp: Path, url: str, timeout: float = 60):
+        self.timeout = timeout
+        to_chrome_r, self._w = os.pipe()
+        self._r, from_chrome_w = os.pipe()
+
+        def fds() -> None:  # in the child, before exec: the pipe ends on the fd numbers Chromium expects
+            os.dup2(to_chrome_r, 3)
+            os.dup2(from_chrome_w, 4)
+
+        self.proc = subprocess.Popen(
+            [exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
+             "--remote-debugging-pipe", f"--user-data-dir={tmp / 'cdp-profile'}", "--window-size=1280,1800", "about:blank"],
+            preexec_fn=fds, close_fds=False,  # fds 3 and 4 must survive into Chromium
+            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(to_chrome_r)
+        os.close(from_chrome_w)
+        self._id, self._buf = 0, b""
+        target = self.call("Target.createTarget", url=url)["targetId"]
+        self.session = self.call("Target.attachToTarget", targetId=target, flatten=True)["sessionId"]
+        self.wait_for("document.body && document.body.getAttribute('data-ready') === '1'")
+
+    def _read(self) -> dict:
+        import select
+        import time
+
+        end = time.monotonic() + self.timeout
+        while b"\0" not in self._buf:
+            left = end - time.monotonic()
+            if left <= 0 or not select.select([self._r], [], [], left)[0]:
+                raise TimeoutError("chromium sent nothing over the DevTools pipe")
+            chunk = os.read(self._r, 1 << 16)
+            if not chunk:
+                raise EOFError("chromium closed the DevTools pipe")
+            self._buf += chunk
+        msg, self._buf = self._buf.split(b"\0", 1)
+        return json.loads(msg)
+
+    def call(self, method: str, session: bool = False, **params) -> dict:
+        self._id += 1
+        msg = {"id": self._id, "method": method, "params": params}
+        if session:
+            msg["sessionId"] = self.session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        while True:
+            reply = self._read()
+            if reply.get("id") == self._id:
+                assert "error" not in reply, reply
+                return reply["result"]
+
+    def js(self, expression: str):
+        r = self.call("Runtime.evaluate", session=True, expression=expression, returnByValue=True, awaitPromise=True)
+        assert "exceptionDetails" not in r, r["exceptionDetails"]
+        return r["result"].get("value")
+
+    def wait_for(self, condition: str) -> None:
+        import time
+
+        end = time.monotonic() + self.timeout
+        while not self.js(f"Boolean({condition})"):
+            assert time.monotonic() < end, f"never true in the page: {condition}"
+            time.sleep(0.1)
+
+    def click(self, selector: str) -> None:
+        """A left click of the mouse at the middle of the element (scrolled into view first)."""
+        box = self.js(f"(() => {{ const e = document.querySelector({json.dumps(selector)}); e.scrollIntoView({{block: 'center'}});"
+                      " const r = e.getBoundingClientRect(); return [r.x + r.width / 2, r.y + r.height / 2]; })()")
+        for kind in ("mousePressed", "mouseReleased"):
+            self.call("Input.dispatchMouseEvent", session=True, type=kind, x=box[0], y=box[1], button="left", clickCount=1)
+
+    def close(self) -> None:
+        try:
+            self.call("Browser.close")
+        except (OSError, EOFError, TimeoutError):
+            pass
+        try:
+            self.proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+        os.close(self._w)
+        os.close(self._r)
+
+
+def test_clicks_sort_the_leaderboard_and_open_a_trial(site, chromium, tmp_path):
+    """Real mouse clicks in headless Chromium: a column header sorts (again: the other way), the filters hide
+    trials, a trial row opens its details."""
+    page = _DevTools(chromium, tmp_path, (site / "index.html").resolve().as_uri())
+    try:
+        rows = "[...document.querySelectorAll('table.leaderboard tbody tr')].map(r => r.dataset.method)"
+        names = [m["method"] for m in page_data(site / "index.html")["groups"][0]["methods"]]
+        assert page.js("document.querySelector('table.leaderboard th[aria-sort]').dataset.key") == "sr"
+        page.click('table.leaderboard th[data-key="method"]')
+        assert page.js("document.querySelector('table.leaderboard th[aria-sort]').dataset.key") == "method"
+        assert page.js(rows) == sorted(names) and "sort=method&dir=asc" in page.js("location.hash")
+        page.click('table.leaderboard th[data-key="method"]')
+        assert page.js(rows) == sorted(names, reverse=True)
+        page.click('table.leaderboard th[data-key="ece"]')  # descending first; methods without an ECE last
+        assert page.js(rows)[0] == "random+ebm"
+        page.click('table.leaderboard th[data-key="seconds"]')
+        secs = page.js("[...document.querySelectorAll('table.leaderboard tbody td[data-key=seconds]')].map(c => +c.textContent)")
+        assert secs == sorted(secs, reverse=True) and len(secs) == 3
+        shown = "document.querySelectorAll('table.trials tr.trial:not(.hidden)').length"
+        assert page.js(shown) == 4
+        page.click('input[type="checkbox"]')  # methods disagree: none of the 4 quick trials
+        assert page.js(shown) == 0 and page.js("document.querySelector('.count').textContent") == "0 of 4 trials shown"
+        page.click('input[type="checkbox"]')
+        assert page.js(shown) == 4
+        page.js("(() => { const s = document.querySelector('select[aria-label=\"outcome filter\"]'); s.value = 'success';"
+                " s.dispatchEvent(new Event('change')); })()")
+        assert page.js(shown) == 4 and "outcome=success" in page.js("location.hash")
+        opened = "document.querySelectorAll('table.trials tr.detail:not(.hidden) .run').length"
+        assert page.js(opened) == 3  # trial 0 (it has thumbnails) is open: one card per method
+        page.click('table.trials tr.trial[data-trial="2"]')
+        assert page.js(opened) == 6 and "open=" in page.js("location.hash")
+        page.click('table.trials tr.trial[data-trial="0"]')
+        assert page.js(opened) == 3
+    finally:
+        page.close()
 
 
 def test_the_disagree_filter_in_chromium(chromium, tmp_path):
