@@ -419,6 +419,12 @@ def test_clicks_sort_the_leaderboard_and_open_a_trial(site, chromium, tmp_path):
         page.js("(() => { const s = document.querySelector('select[aria-label=\"outcome filter\"]'); s.value = 'success';"
                 " s.dispatchEvent(new Event('change')); })()")
         assert page.js(shown) == 4 and "outcome=success" in page.js("location.hash")
+        cell = "document.querySelector('table.pairs tr:nth-child(2) td:nth-child(3)').textContent"
+        assert page.js(cell) == "+01.00"  # SR A1 - B2 on the paired trials, and p (the two methods tie: +0, p 1)
+        page.js("(() => { const s = document.querySelector('select[aria-label=\"pair matrix\"]'); s.value = 'power';"
+                " s.dispatchEvent(new Event('change')); })()")
+        assert page.js("document.querySelector('table.pairs').dataset.mode") == "power"
+        assert page.js(cell) == "-d .00"  # no discordant trial: nothing detectable
         opened = "document.querySelectorAll('table.trials tr.detail:not(.hidden) .run').length"
         assert page.js(opened) == 3  # trial 0 (it has thumbnails) is open: one card per method
         page.click('table.trials tr.trial[data-trial="2"]')

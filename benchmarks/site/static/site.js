@@ -115,14 +115,14 @@
   }
 
   // --------------------------------------------------------------------------------------------------- pair matrix
-  function pairMatrix(g) {
+  function pairMatrix(g, mode) {  // mode "diff": SR(A) - SR(B) and p; "power": the smallest detectable difference
     const order = g.order;
     const byPair = {};
     for (const p of g.pairs) {
       byPair[p.a + "\u0000" + p.b] = { ...p, flip: false };
       byPair[p.b + "\u0000" + p.a] = { ...p, flip: true };
     }
-    const table = el("table", { class: "pairs" });
+    const table = el("table", { class: "pairs", "data-group": g.key, "data-mode": mode });
     const head = el("tr", {}, el("th", { class: "name", text: "A \\ B" }));
     order.forEach((m, j) => head.append(el("th", { title: m, text: "B" + (j + 1) })));
     table.append(head);
@@ -134,7 +134,11 @@
         const diff = p.diff === null ? null : (p.flip ? -p.diff : p.diff);
         const onlyA = p.flip ? p.only_b : p.only_a, onlyB = p.flip ? p.only_a : p.only_b;
         const t = Math.max(-1, Math.min(1, (diff || 0) / 0.3));
-        const bg = t >= 0 ? "rgba(46,125,50," + (0.08 + 0.6 * t).toFixed(2) + ")" : "rgba(198,40,40," + (0.08 - 0.6 * t).toFixed(2) + ")";
+        let bg = t >= 0 ? "rgba(46,125,50," + (0.08 + 0.6 * t).toFixed(2) + ")" : "rgba(198,40,40," + (0.08 - 0.6 * t).toFixed(2) + ")";
+        if (mode === "power") {  // darker: the trials resolve smaller differences
+          const d = p.detectable === null ? 1 : Math.min(1, p.detectable / 0.4);
+          bg = "rgba(40,70,160," + (0.08 + 0.6 * (1 - d)).toFixed(2) + ")";
+        }
         const sig = p.p !== null && p.p < g.alpha;
         const td = el("td", {
           class: (sig ? "sig " : "") + (p.underpowered ? "under" : ""), style: "background:" + bg,
@@ -142,7 +146,9 @@
                  ", both " + p.both + "; SR A - B " + pts(diff) + ", exact McNemar p = " + (p.p === null ? "-" : p.p.toPrecision(3)) +
                  "; detectable difference (power " + g.power + ") " + pts(p.detectable).replace("+", "") +
                  (p.underpowered ? "; underpowered" : ""),
-        }, diff === null ? "-" : (diff >= 0 ? "+" : "") + (100 * diff).toFixed(0), el("br"), p.p === null ? "-" : p.p < 0.001 ? "<.001" : p.p.toFixed(2).replace(/^0/, ""));
+        }, ...(mode === "power"
+          ? [p.detectable === null ? "-" : (100 * p.detectable).toFixed(0), el("br"), "d " + (p.paired ? ((onlyA + onlyB) / p.paired).toFixed(2).replace(/^0/, "") : "-")]
+          : [diff === null ? "-" : (diff >= 0 ? "+" : "") + (100 * diff).toFixed(0), el("br"), p.p === null ? "-" : p.p < 0.001 ? "<.001" : p.p.toFixed(2).replace(/^0/, "")]));
         tr.append(td);
       });
       table.append(tr);
@@ -305,8 +311,20 @@
     for (const h of g.hosts) if (h.trim()) hosts.append(el("li", { text: h.replace(/^- /, "") }));
     sec.append(el("p", { class: "legend", text: "Hosts that produced these records (bitwise reproducible only on a host of the same key):" }), hosts);
     if (g.pairs.length) {
-      sec.append(el("h3", { text: "Paired comparisons (exact McNemar on the trials both ran)" }), pairMatrix(g),
-        el("p", { class: "legend", text: "Cell: SR(A) - SR(B) on the paired trials in percentage points (green: A better, red: B better) and below it the exact McNemar p-value. Bold frame: p < " + g.alpha + ". Italic: underpowered (not significant, and the difference is below what these trials detect with power " + g.power + "). Hover a cell for the counts." }));
+      const legend = {
+        diff: "Cell: SR(A) - SR(B) on the paired trials in percentage points (green: A better, red: B better) and below it the exact McNemar p-value. Bold frame: p < " + g.alpha + ". Italic: underpowered (not significant, and the difference is below what these trials detect with power " + g.power + "). Hover a cell for the counts.",
+        power: "Cell: the smallest SR difference, in points, that these paired trials detect (exact McNemar, alpha " + g.alpha + ", power " + g.power + ") at the pair's discordance rate d (below it: the share of trials where exactly one method succeeds). Darker: smaller differences are resolved. Italic: underpowered.",
+      };
+      const modeSel = el("select", { "aria-label": "pair matrix" }, el("option", { value: "diff", text: "SR difference and p" }),
+        el("option", { value: "power", text: "power: smallest detectable difference" }));
+      const note = el("p", { class: "legend", text: legend.diff });
+      let matrix = pairMatrix(g, "diff");
+      modeSel.addEventListener("change", () => {
+        const next = pairMatrix(g, modeSel.value);
+        matrix.replaceWith(next); matrix = next; note.textContent = legend[modeSel.value];
+      });
+      sec.append(el("h3", { text: "Paired comparisons (exact McNemar on the trials both ran)" }),
+        el("div", { class: "controls" }, el("label", {}, "Show ", modeSel)), matrix, note);
     }
     if (Object.keys(g.plots).length) {
       const plots = el("div", { class: "plots" });
