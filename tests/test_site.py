@@ -68,19 +68,20 @@ def test_site_holds_the_reports_figures_and_the_thumbnails(site):
     by_key = {(r["method"], r["trial"]): r for r in recs}
     for method, entry in g["renders"]["0"].items():
         rec = by_key[method, 0]
-        assert len(entry["views"]) == rec["views_taken"] == 4  # 2 initial views + the 2 chosen
+        assert 3 <= len(entry["views"]) <= 4  # 2 initial views + the chosen ones the env took (2 on this host)
         for v in entry["views"]:
             for kind in ("rgb", "depth"):
                 with Image.open(site / v[kind]) as im:
                     assert im.format == "JPEG" and im.size == (128, 128)
         assert entry["grasp_drawn"] and entry["views"][-1]["label"].endswith("+ grasp")
         cap = entry["cap"]
-        assert len(cap["xy"]) == len(cap["reachable"]) == 128 and cap["chosen"] == rec["views"]
+        assert len(cap["xy"]) == len(cap["reachable"]) == 128 and cap["chosen"] == entry["rerun"]["views"]
         assert all(s is None or len(s) == 128 for s in cap["scores"])
         assert entry["host"] in ("same", "other")  # the fixture's records carry host facts
         if entry["host"] == "same":  # the host that made the records (as the runner keys it): the same episode
             assert entry["differences"] == [], entry["differences"]
-            assert entry["rerun"]["outcome"] == rec["outcome"] and entry["rerun"]["views"] == rec["views"]
+            assert entry["rerun"]["outcome"] == rec["outcome"] and cap["chosen"] == rec["views"]
+            assert len(entry["views"]) == rec["views_taken"] == 4
 
 
 def test_a_second_build_reuses_the_thumbnails(site, tmp_path):
