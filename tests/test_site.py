@@ -179,13 +179,16 @@ def test_two_protocol_versions_are_shown_apart(tmp_path, capsys):
     recs = read_jsonl(FIXTURE)
     other = tmp_path / "other"
     other.mkdir()
-    (other / "quick.jsonl").write_text("".join(json.dumps({**r, "protocol_hash": "0123456789abcdef"}) + "\n" for r in recs[:6]))
+    tricky = "</script><!-- <b>held</b> & \u2028"  # text that would end or break the page's data element if not escaped
+    (other / "quick.jsonl").write_text("".join(json.dumps({**r, "protocol_hash": "0123456789abcdef", "reason": tricky}) + "\n"
+                                               for r in recs[:6]))
     rc, err = _cli(capsys, FIXTURE, other, "--html", tmp_path / "s", "--no-plots", "--thumbnails", "0")
     assert rc == 0 and "has records of 2 versions" in err and "shown apart, never merged" in err
     groups = page_data(tmp_path / "s" / "index.html")["groups"]
     assert [(g["protocol_hash"], sum(m["trials"] for m in g["methods"])) for g in groups] == \
         [(recs[0]["protocol_hash"], 12), ("0123456789abcdef", 6)]
     assert len({g["key"] for g in groups}) == 2
+    assert {run["reason"] for row in groups[1]["trials"] for run in row["runs"].values()} == {tricky}
     # the group of a protocol file that does not match the records draws no thumbnails, and says why
     result = build_site([other], SiteConfig(out=tmp_path / "s2", thumbnails=1, plots=False, progress=False))
     (g,) = page_data(result.index)["groups"]

@@ -96,8 +96,9 @@ def build_site(paths: Sequence[str | Path], config: SiteConfig) -> SiteResult:
 
 
 def _script_json(obj) -> str:
-    """JSON safe inside a ``<script>`` element (no ``</`` that would end it, no NaN)."""
-    return json.dumps(obj, allow_nan=False, separators=(",", ":")).replace("</", "<\\/").replace("<!--", "<\\!--")
+    """JSON safe inside a ``<script>`` element: every ``<`` written ``\\u003c`` (so no ``</script>`` or ``<!--`` in
+    the text can end or change the element; JSON.parse reads it back), no NaN."""
+    return json.dumps(obj, allow_nan=False, separators=(",", ":")).replace("<", "\\u003c")
 
 
 def render_index(site: dict) -> str:
