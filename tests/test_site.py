@@ -25,7 +25,7 @@ from benchmarks.records import read_jsonl
 from benchmarks.site import SiteConfig, SiteError, build_site
 from benchmarks.site.data import disagree, group_data, load_groups, parse_trials
 from benchmarks.site.page import DATA_ID
-from benchmarks.site.thumbnails import grasp_points, project
+from benchmarks.site.thumbnails import file_stem, grasp_points, project
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "site" / "quick.jsonl"
@@ -222,6 +222,7 @@ def test_trial_lists_and_disagreement_on_committed_records():
     expect = {t for t, s in by_trial.items() if len(s) > 1}
     assert {row["trial"] for row in data["trials"] if row["disagree"]} == expect and 0 < len(expect) < len(by_trial)
     assert not disagree({"a": {"outcome": "success"}, "b": {"outcome": "error"}})
+    assert file_stem("random+ebm") != file_stem("random_ebm") and re.fullmatch(r"[\w.-]+", file_stem("rl:runs/a b+ebm"))
 
 
 # ---------------------------------------------------------------------------------------------- the browser

@@ -13,6 +13,7 @@ same records reuses it (the record's seed, outcome and views must match what it 
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import sys
@@ -119,6 +120,12 @@ def _cap(obs: dict, chosen: list[int], scores: list) -> dict:
                        for s in scores]}
 
 
+def file_stem(method: str) -> str:
+    """The file-name stem of a method's drawings: its name made file-safe, and a short digest of the name itself
+    (two names that read alike, ``random+ebm`` and ``random_ebm``, get different files)."""
+    return f"{_slug(method)}-{hashlib.sha1(method.encode()).hexdigest()[:6]}"
+
+
 def _stamp(record: dict) -> dict:
     """What a cached drawing must match to be reused for ``record``."""
     return {"format": CACHE_FORMAT, "method": record["method"], "trial": int(record["trial"]),
@@ -180,7 +187,7 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
             entry = _draw(rec, rerun, ep, root / str(t), out, style)
             key = record_bits_key(rec)
             entry["host"] = "unrecorded" if key is None else "same" if key == here else "other"
-            (root / str(t) / f"{_slug(m)}.json").write_text(json.dumps(entry))
+            (root / str(t) / f"{file_stem(m)}.json").write_text(json.dumps(entry))
             renders.setdefault(str(t), {})[m] = entry
     finally:
         worker.close()
@@ -198,7 +205,7 @@ def cached_entries(root: Path, out: Path, by_key: dict) -> list[tuple[int, str, 
         except (ValueError, KeyError, TypeError):
             continue
         rec = by_key.get((m, t))
-        if rec is None or entry["stamp"] != _stamp(rec) or f.parent.name != str(t) or f.stem != _slug(m):
+        if rec is None or entry["stamp"] != _stamp(rec) or f.parent.name != str(t) or f.stem != file_stem(m):
             continue
         if all((out / v[k]).is_file() for v in entry.get("views", []) for k in ("rgb", "depth")):
             found.append((t, m, entry))
@@ -227,7 +234,7 @@ def _draw(rec: dict, rerun: dict, ep, folder: Path, out: Path, style: ThumbnailS
     from activegrasp_env.observation import views_from_observation
 
     folder.mkdir(parents=True, exist_ok=True)
-    slug = _slug(rec["method"])
+    slug = file_stem(rec["method"])
     obs = ep.observation
     entry: dict = {"stamp": _stamp(rec), "views": [], "differences": compare(rec, rerun),
                    "rerun": {k: rerun.get(k) for k in ("outcome", "reason", "p_success", "executed_index", "views")}}
