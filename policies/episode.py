@@ -41,6 +41,9 @@ class Episode:
     """The candidate index of every view the selector asked for, in order."""
     view_rejections: list[tuple[int, str]] = field(default_factory=list)
     """(candidate, why) of the views the env did not take."""
+    view_scores: list[np.ndarray | None] = field(default_factory=list)
+    """Per view asked for: the selector's ``last_scores`` after that choice (a copy; None for a selector that keeps
+    none), the candidate scores it ranked by (NaN where masked)."""
     observation: dict | None = None
     """The observation the grasp policy saw (after the last view)."""
     grasps: np.ndarray | None = None
@@ -59,6 +62,17 @@ class Episode:
         k = int(self.end.get("executed_index", -1))
         prob = np.asarray(self.p_success if self.p_success is not None else [], dtype=np.float64).reshape(-1)
         return float(prob[k]) if 0 <= k < len(prob) and np.isfinite(prob[k]) else None
+
+
+def _scores_copy(scores) -> np.ndarray | None:
+    """A float copy of a selector's ``last_scores``, or None (none kept, or not a 1-D array of numbers)."""
+    if scores is None:
+        return None
+    try:
+        a = np.array(scores, dtype=np.float64, copy=True)
+    except (TypeError, ValueError):
+        return None
+    return a if a.ndim == 1 else None
 
 
 def play_episode(env, selector, grasp_policy, *, seed: int | None = None, options: dict | None = None,
@@ -89,6 +103,7 @@ def play_episode(env, selector, grasp_policy, *, seed: int | None = None, option
         t = time.perf_counter()
         idx = int(selector.select(obs))
         t_["select"].append(time.perf_counter() - t)
+        ep.view_scores.append(_scores_copy(getattr(selector, "last_scores", None)))
         ep.stage = "view_step"
         t = time.perf_counter()
         obs, _, terminated, _, step = env.step((0, idx))
