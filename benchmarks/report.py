@@ -72,6 +72,14 @@ def load(paths: Sequence[str | Path]) -> dict[str, list[dict]]:
                                       "field); a results folder may hold only `activegrasp bench run` records: "
                                       "move other JSONL files out of it, or pass the results files themselves")
                 by_proto.setdefault(r["protocol"], []).append(r)
+    for proto, recs in by_proto.items():
+        versions = sorted({(str(r.get("protocol_hash")), str(r.get("version"))) for r in recs})
+        if len(versions) > 1:
+            found = ", ".join(f"hash {h} (version {v}): {sum((str(r.get('protocol_hash')), str(r.get('version'))) == (h, v) for r in recs)} records"
+                              for h, v in versions)
+            raise ReportError(f"{proto}: the records hold {len(versions)} versions of the protocol ({found}); a report "
+                              "compares trials of one version only. Report each version's records apart (their own "
+                              "folders or files), or build the website (--html), which shows them side by side")
     return {k: latest(v) for k, v in by_proto.items()}
 
 

@@ -692,6 +692,20 @@ def test_report_names_a_file_that_is_not_benchmark_records(tmp_path):
     assert rp.main([str(folder), "--out", str(tmp_path / "out")]) == 2
 
 
+def test_report_refuses_to_merge_two_versions_of_a_protocol(tmp_path):
+    """`bench report a/ b/` once put records of two protocol hashes into one table under the first one's hash."""
+    a = _folder(tmp_path, "a", [r for r in HAND if r["method"] == "A"])
+    b = _folder(tmp_path, "b", [dict(r, protocol_hash="x" * 16) for r in HAND if r["method"] == "B"])
+    c = _folder(tmp_path, "c", [dict(r, version="0.2.0") for r in HAND if r["method"] == "B"])
+    assert set(rp.load([a, _folder(tmp_path, "b2", [r for r in HAND if r["method"] == "B"])])) == {"hand"}
+    with pytest.raises(rp.ReportError, match=r"hand: the records hold 2 versions of the protocol \(hash hhhh.*hash xxxx"):
+        rp.load([a, b])
+    with pytest.raises(rp.ReportError, match=r"version 0.2.0\): 5 records"):
+        rp.load([a, c])
+    assert rp.main([str(a), str(b), "--out", str(tmp_path / "out"), "--no-plots"]) == 2
+    assert rp.main([str(a), "--out", str(tmp_path / "out"), "--no-plots"]) == 0
+
+
 def test_report_wall_times_and_readme_block(tmp_path):
     folder = tmp_path / "hand"
     folder.mkdir()
