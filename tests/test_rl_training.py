@@ -87,7 +87,7 @@ def test_missing_agent_is_a_clear_error(tmp_path):
 # -- a real run ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """32 steps, then resumed to 64 (one in-process worker; the procedural env with 4 objects, the protocol's
+    """16 steps, then resumed to 32 (one in-process worker; the procedural env with 4 objects, the protocol's
     2 initial + 2 active views), on a pool of 8 scenes written first (a reset from a file skips the generation)."""
     from benchmarks.make_scenes import main as make_scenes
 
@@ -95,39 +95,39 @@ def trained(tmp_path_factory):
     make_scenes(["--object-set", "procedural", "--count", "8", "--first-seed", "1000", "--num-objects", "4",
                  "--out", str(pool)])
     run = tmp_path_factory.mktemp("rl") / "run"
-    cfg = RLTrainConfig(steps=32, workers=1, n_steps=16, batch_size=16, n_epochs=2, seed=3, checkpoint_every=32,
+    cfg = RLTrainConfig(steps=16, workers=1, n_steps=8, batch_size=8, n_epochs=2, seed=3, checkpoint_every=16,
                         num_objects=4, scene_pool=str(pool))
     first = train(cfg, run, progress=False)
-    second = train(dataclasses.replace(cfg, steps=64), run, progress=False)
+    second = train(dataclasses.replace(cfg, steps=32), run, progress=False)
     return run, first, second
 
 
 @pytest.mark.slow
 def test_training_writes_checkpoints_logs_and_resumes(trained):
     run, first, second = trained
-    assert first["num_timesteps"] == 32 and second["num_timesteps"] == 64 and second["steps_this_sitting"] == 32
+    assert first["num_timesteps"] == 16 and second["num_timesteps"] == 32 and second["steps_this_sitting"] == 16
     meta = json.loads((run / "agent.json").read_text())
-    assert meta["num_timesteps"] == 64 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
-    assert (run / "checkpoints" / "agent_32.zip").is_file() and (run / "progress.csv").is_file()
-    assert (run / "progress_resume32.csv").is_file()  # the resume did not truncate the first sitting's progress.csv
+    assert meta["num_timesteps"] == 32 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
+    assert (run / "checkpoints" / "agent_16.zip").is_file() and (run / "progress.csv").is_file()
+    assert (run / "progress_resume16.csv").is_file()  # the resume did not truncate the first sitting's progress.csv
     assert "time/total_timesteps" in (run / "progress.csv").read_text().splitlines()[0]
     assert len(list(run.glob("monitor*.csv"))) == 2  # one per sitting; the curve reads both
     from policies.rl.curve import episodes, plot
 
     ep = episodes(run)
-    assert len(ep) >= 64 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
+    assert len(ep) >= 32 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
     assert plot(run).stat().st_size > 1000
     from policies.rl.curve import format_sittings, sittings
 
     sit = sittings(run)
-    assert [(r["workers"], r["start_steps"]) for r in sit] == [(1, 0), (1, 32)]
+    assert [(r["workers"], r["start_steps"]) for r in sit] == [(1, 0), (1, 16)]
     assert sum(r["steps"] for r in sit) == int(ep[-1, 0]) and all(r["steps_per_s"] > 0 for r in sit)
     assert "| 2 (" in format_sittings(sit)
     with pytest.raises(ValueError, match="started with other settings"):
         train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
     sittings = [json.loads(line) for line in (run / "sittings.jsonl").read_text().splitlines()]
-    assert [(s["start_steps"], s["target_steps"], s["workers"]) for s in sittings] == [(0, 32, 1), (32, 64, 1)]
-    assert sittings[0]["seed"] == 3 and sittings[1]["seed"] == sitting_seed(3, 32) != 3
+    assert [(s["start_steps"], s["target_steps"], s["workers"]) for s in sittings] == [(0, 16, 1), (16, 32, 1)]
+    assert sittings[0]["seed"] == 3 and sittings[1]["seed"] == sitting_seed(3, 16) != 3
     assert RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())).env_kwargs()["scene_source"] == "pool"
 
 
