@@ -11,6 +11,7 @@
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -227,6 +228,15 @@ class ResultsFile:
         self.close()
 
 
+@functools.lru_cache(maxsize=1)
+def sitting_code_revision() -> str | None:
+    """The git commit of the code that runs this process's sittings (``+modified`` when tracked files differ from it;
+    None for an installed package), looked up once: the version string alone does not say which code made a record."""
+    from activegrasp_env.revision import code_revision
+
+    return code_revision()
+
+
 def sitting_entry(protocol: str, methods: list[str], ran: int, skipped: int, wall: float, workers, backend: str,
                   threads, reused: int = 0, interrupted: bool = False, host: dict | None = None) -> dict:
     """A sitting's line of ``<out>/<protocol>.runs.jsonl``: how long it took, on which machine."""
@@ -234,7 +244,8 @@ def sitting_entry(protocol: str, methods: list[str], ran: int, skipped: int, wal
              "wall_s": round(wall, 2),
              "trials_per_hour": round(ran / wall * 3600, 1) if wall > 0 and ran else None, "workers": workers,
              "backend": backend, "threads": threads, "host": platform.node(), "cpus": os.cpu_count(),
-             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version(), "host_facts": host}
+             "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "version": package_version(),
+             "code_revision": sitting_code_revision(), "host_facts": host}
     if interrupted:
         entry["interrupted"] = True
     return entry

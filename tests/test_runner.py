@@ -388,6 +388,8 @@ def test_records_say_where_they_came_from_and_reuse_keeps_to_one_host(quick_run,
         assert r["host_facts"]["torch_threads"] == 1  # the runner's default: one torch thread per worker
     log = json.loads((quick_run.path.parent / "quick.runs.jsonl").read_text().splitlines()[0])
     assert log["host_facts"]["bits_key"] == quick_run.records[0]["host_facts"]["bits_key"]
+    from activegrasp_env.revision import code_revision
+    assert log["code_revision"] == code_revision() and (log["code_revision"] is None or len(log["code_revision"]) >= 40)
     # a donor file "from another host": the same records with other host facts
     other = {**quick_run.records[0]["host_facts"], "cpu_vendor": "OtherVendor", "aten_capability": "DEFAULT"}
     other["bits_key"] = bits_key(other)
