@@ -148,16 +148,25 @@ def test_the_grasp_space_holds_what_the_policies_return_and_only_valid_actions()
         assert not space.contains((1, bad))
         from policies.grasping.ebm.policy import EBMGraspPolicy
         from policies.grasping.ebm.sampler import SamplerConfig
-        from policies.grasping.registry import available_grasp_policies, grasp_policy_class
+        from policies.grasping.registry import GRASP_POLICIES, available_grasp_policies, grasp_policy_class
 
-        for name in available_grasp_policies():  # every shipped policy; two scenes for the benchmark's two
-            # the rows' form does not depend on how many grasps the sampler draws: 128 rather than 512 for time
-            small = {"sampler": SamplerConfig(num_grasps=128)} if issubclass(grasp_policy_class(name), EBMGraspPolicy) else {}
+        views = {seed: views_from_observation(env.reset(seed=seed)[0]) for seed in (0, 1)}
+        forms = set()
+        for name in available_grasp_policies():  # every shipped policy is built; two scenes for the benchmark's two
+            # the rows' form does not depend on how long the sampler runs: 64 grasps and 6 Langevin steps, not 512 and 45
+            small = ({"sampler": SamplerConfig(num_grasps=64, levels=4, steps_per_level=1, refine_steps=1)}
+                     if issubclass(grasp_policy_class(name), EBMGraspPolicy) else {})
             policy = make_grasp_policy(name, **small)
+            # entries that differ only in their checkpoint make their rows by the same code: one of each form runs
+            entry = GRASP_POLICIES.entries[name]
+            form = (str(entry.cls), repr(sorted((k, v) for k, v in entry.kwargs.items() if k != "checkpoint")))
+            if form in forms:
+                continue
+            forms.add(form)
             for seed in ((0, 1) if name in ("antipodal", "ebm-centred") else (0,)):
-                obs, _ = env.reset(seed=seed)
-                rows = policy(views_from_observation(obs), max_grasps=env.max_grasps, seed=seed)
+                rows = policy(views[seed], max_grasps=env.max_grasps, seed=seed)
                 assert space.contains((1, rows)), (name, seed, rows)
+        assert len(forms) >= 5  # antipodal, ebm, ebm-centred, ebm-cone, ebm-v2-robust at least
         space.seed(0)
         kinds = set()
         for _ in range(200):  # every sample is an action the env takes

@@ -308,8 +308,9 @@ def test_export_writes_a_loadable_model_without_optimiser_state(tmp_path):
         export(tmp_path / "run", tmp_path / "x.pt", "guess")
 
 
-def test_the_shipped_model_loads_and_grasps_a_real_ycb_target():
-    """The checkpoint in assets/ (a real trained model): its card's facts, and grasps on a real env view."""
+def test_the_shipped_model_loads_and_grasps_a_real_ycb_target(ycb_dir):
+    """The checkpoint in assets/ (a real trained model): its card's facts, and grasps on a real env view (YCB: skips
+    without ``ACTIVEGRASP_YCB_DIR`` locally, fails in CI)."""
     import gymnasium as gym
 
     import activegrasp_env  # noqa: F401
@@ -444,7 +445,7 @@ def test_the_ebm_policy_leaves_out_grasps_outside_the_action_bounds():
     assert np.all((out[kept] >= GRASP_LOW) & (out[kept] <= GRASP_HIGH)) and np.isnan(p[~kept]).all()
 
 
-def test_datasets_are_joined_only_when_their_objects_and_codes_agree(tmp_path):
+def test_datasets_are_joined_only_when_their_validation_objects_and_codes_agree(tmp_path):
     import json
 
     from policies.grasping.dataset import GraspDataset, open_split
@@ -463,6 +464,16 @@ def test_datasets_are_joined_only_when_their_objects_and_codes_agree(tmp_path):
     m = json.loads((b / "manifest.json").read_text())
     (b / "manifest.json").write_text(json.dumps({**m, "split": {"test": False, "val_objects": ["procedural/000"]}}))
     with pytest.raises(ValueError, match="different validation objects"):
+        open_split([a, b])
+    # other object sets join when the objects they share have the same split (the hash rule of `data generate`)
+    wide = {**m, "object_set": "shapes", "objects": ["procedural/000", "primitives/slab_00"],
+            "split": {"test": False, "val_objects": ["primitives/slab_00"]}}
+    (a / "manifest.json").write_text(json.dumps({**json.loads((a / "manifest.json").read_text()),
+                                                  "objects": ["procedural/000", "procedural/001"]}))
+    (b / "manifest.json").write_text(json.dumps(wide))
+    assert len(open_split([a, b])) == 4
+    (b / "manifest.json").write_text(json.dumps({**wide, "split": {"test": False, "val_objects": ["procedural/000"]}}))
+    with pytest.raises(ValueError, match="different validation objects.*procedural/000"):
         open_split([a, b])
     (b / "manifest.json").write_text(json.dumps({**m, "sources": ["antipodal", "on_policy"]}))
     with pytest.raises(ValueError, match="differ in 'sources'"):

@@ -380,8 +380,10 @@ def test_activegrasp_default_is_the_run_form_and_reports_its_noise():
 @pytest.mark.slow
 def test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy():
     from policies.grasping.ebm.policy import EBMGraspPolicy
+    from policies.grasping.ebm.sampler import SamplerConfig
 
-    policy = EBMGraspPolicy()
+    # the selectors are the defaults; the episode's last grasp only has to run (128 grasps, not 512, for time)
+    policy = EBMGraspPolicy(sampler=SamplerConfig(num_grasps=128))
     sel = make_selector("activegrasp", model=policy.model)
     info = _run_episode(sel, seed=1, grasp_policy=policy)
     assert info["views_taken"] == 4

@@ -223,8 +223,9 @@ def main(argv: list[str] | None = None) -> int:
     g.add_argument("--scenes", type=int, required=True, help="number of scenes")
     g.add_argument("--workers", type=int, default=1, help="worker processes (results do not depend on it)")
     g.add_argument("--seed", type=int, default=0, help="dataset seed")
-    g.add_argument("--object-set", default="training", choices=["training", "ycb", "procedural", "primitives"],
-                   help="'training' (procedural + primitives) or 'ycb' (the test split)")
+    g.add_argument("--object-set", default="training", choices=["training", "shapes", "ycb", "procedural", "primitives"],
+                   help="'training' (procedural + primitives), 'shapes' (primitives shaped like the YCB objects the "
+                        "benchmark drops most) or 'ycb' (the test split)")
     g.add_argument("--scenes-per-shard", type=int, default=8)
     g.add_argument("--mode", default="fast", choices=["fast", "full"], help="labelling executor (see labelling.py)")
     g.add_argument("--antipodal", type=int, default=CandidateConfig.antipodal, help="antipodal candidates per scene")

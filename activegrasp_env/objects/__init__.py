@@ -1,5 +1,6 @@
 """Object sets: the 30 YCB objects (collision rebuilt with V-HACD, cached; the benchmark's test set), a
-procedural set shipped with pybullet, generated primitives, and "training" = procedural + primitives.
+procedural set shipped with pybullet, generated primitives, "training" = procedural + primitives, and "shapes" (primitives shaped like the YCB objects
+the benchmark drops most).
 ``get_object_set(name, **kwargs)`` is the one way in; see ``docs/objects.md``.
 
 Modules: :mod:`.base` (spec, set interface, loading), :mod:`.ycb`, :mod:`.vhacd` (the collision cache),
@@ -17,14 +18,16 @@ from .union_set import UnionObjectSet
 from .vhacd import VhacdParams, run_vhacd
 from .ycb import PAPER_OBJECTS, ROLLING_OBJECTS, YcbAssetsMissingError, YcbObjectSet
 
-OBJECT_SETS = ("procedural", "ycb", "primitives", "training")
+OBJECT_SETS = ("procedural", "ycb", "primitives", "training", "shapes")
 
 
 def get_object_set(name: str, **kwargs) -> ObjectSet:
     """The object set called ``name`` (one of :data:`OBJECT_SETS`); kwargs go to its constructor.
 
     ``"training"`` is the union of ``"procedural"`` and ``"primitives"``: its ``list_path`` goes to the
-    procedural set, every other kwarg (``cache_dir``, ``per_kind``, ``seed``) to the primitives.
+    procedural set, every other kwarg (``cache_dir``, ``per_kind``, ``seed``) to the primitives. ``"shapes"`` is
+    primitives of :data:`~.primitives.SHAPE_KINDS` only (boxes, slabs, rounded boxes, oval bottles, plates,
+    capsules: the shapes the benchmark drops most), a training set; never YCB.
     """
     if name == "ycb":
         return YcbObjectSet(**kwargs)
@@ -32,6 +35,10 @@ def get_object_set(name: str, **kwargs) -> ObjectSet:
         return ProceduralObjectSet(**kwargs)
     if name == "primitives":
         return PrimitiveObjectSet(**kwargs)
+    if name == "shapes":
+        from .primitives import SHAPE_KINDS
+
+        return PrimitiveObjectSet(**{"kinds": SHAPE_KINDS, **kwargs, "name": "shapes"})
     if name == "training":
         procedural = ProceduralObjectSet(kwargs.pop("list_path", None))
         return UnionObjectSet([procedural, PrimitiveObjectSet(**kwargs)], "training")

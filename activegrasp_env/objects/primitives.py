@@ -37,9 +37,17 @@ from .base import ObjectSet, ObjectSpec
 GENERATOR_VERSION = 1
 """Bump when any shape changes: it is part of the cache key."""
 KINDS: tuple[str, ...] = ("box", "cylinder", "sphere", "capsule", "ellipsoid", "bottle", "cup", "bowl", "mug", "tool")
+"""The kinds of the ``"primitives"`` set (and so of ``"training"``): fixed, so its names and scenes never change."""
+SHAPE_KINDS: tuple[str, ...] = ("box", "slab", "rounded_box", "oval_bottle", "plate", "capsule")
+"""The kinds of the ``"shapes"`` set: the shapes whose YCB counterparts the benchmark drops most
+(``experiments/drop_anatomy``: boxes, the potted meat can, the mustard bottle, scissors, the marker)."""
+ALL_KINDS: tuple[str, ...] = KINDS + tuple(k for k in SHAPE_KINDS if k not in KINDS)
+PACKED_DENSITY = (200.0, 1000.0)
+"""Density range (kg/m^3, uniform per object) of the shapes kinds added for the ``"shapes"`` set: packaged
+goods, as YCB's (cracker box about 175, sugar box 730, potted meat can 725, mustard bottle about 1000)."""
 SHELL_KINDS = frozenset({"cup", "bowl", "mug"})
 """Kinds whose mass is shell material (``SHELL_DENSITY``); the others are solids (``SOLID_DENSITY``)."""
-ROLLING_KINDS = frozenset({"sphere", "ellipsoid", "capsule", "cylinder", "bottle", "cup"})
+ROLLING_KINDS = frozenset({"sphere", "ellipsoid", "capsule", "cylinder", "bottle", "cup", "oval_bottle"})
 """Kinds that can roll: they get rolling/spinning friction (as YCB's balls and cans) so they settle."""
 SOLID_DENSITY = 500.0
 SHELL_DENSITY = 1000.0
@@ -315,8 +323,65 @@ def _tool(rng):
                  dict(handle_diameter=2 * rh, handle_length=Lh, head=[hx, hy, hz]))
 
 
+def _packed_density(rng) -> float:
+    return float(rng.uniform(*PACKED_DENSITY))
+
+
+def _slab(rng):
+    """A box with one graspable side and two wider than the hand (a cracker, pudding or gelatin box)."""
+    t = float(rng.uniform(0.025, 0.065))
+    w = float(rng.uniform(0.085, 0.16))
+    length = float(rng.uniform(w, 0.22))
+    v = np.array([(x, y, z) for x in (-length / 2, length / 2) for y in (-w / 2, w / 2) for z in (0.0, t)])
+    hv, hf = _hull(v)
+    return _solid(hv, hf, _packed_density(rng), size=[length, w, t])
+
+
+def _rounded_box(rng):
+    """A box whose vertical edges are rounded (a potted meat can, a Rubik's cube with worn edges); convex."""
+    a = _width(rng, 0.035)
+    b = float(rng.uniform(a, 0.12))
+    h = float(rng.uniform(0.04, 0.12))
+    r = float(rng.uniform(0.15, 0.45)) * a / 2
+    ring = []
+    for cx, cy, a0 in ((1, 1, 0.0), (-1, 1, 0.5), (-1, -1, 1.0), (1, -1, 1.5)):
+        for f in np.linspace(0.0, 0.5, 5):
+            ang = np.pi * (a0 + f)
+            ring.append((cx * (b / 2 - r) + r * np.cos(ang), cy * (a / 2 - r) + r * np.sin(ang)))
+    ring = np.array(ring)
+    v = np.vstack([np.c_[ring, np.zeros(len(ring))], np.c_[ring, np.full(len(ring), h)]])
+    hv, hf = _hull(v)
+    return _solid(hv, hf, _packed_density(rng), size=[b, a, h], edge_radius=r)
+
+
+def _oval_bottle(rng):
+    """A squeeze bottle (the mustard bottle): a bottle whose sections are ellipses, long axis along x."""
+    shape = _bottle(rng)
+    ratio = float(rng.uniform(1.3, 1.9))
+    d = shape.params["diameter"]
+    ratio = min(ratio, 0.12 / d)  # at most 12 cm long
+    scale = np.array([ratio, 1.0, 1.0])
+    shape.vertices = shape.vertices * scale
+    shape.pieces = [pc * scale for pc in shape.pieces]
+    shape.density = _packed_density(rng)
+    shape.params = {**shape.params, "length": d * ratio}
+    return shape
+
+
+def _plate(rng):
+    """A flat tapered plate lying on its face (closed scissors, a spatula): thin, wide at one end; convex."""
+    thick = float(rng.uniform(0.008, 0.018))
+    length = float(rng.uniform(0.12, 0.22))
+    wide, tip = float(rng.uniform(0.04, 0.085)), float(rng.uniform(0.012, 0.025))
+    outline = [(0.0, -wide / 2), (0.0, wide / 2), (length, tip / 2), (length, -tip / 2)]
+    v = np.array([(x, y, z) for x, y in outline for z in (0.0, thick)])
+    hv, hf = _hull(v)
+    return _solid(hv, hf, _packed_density(rng), length=length, width=wide, tip=tip, thickness=thick)
+
+
 BUILDERS = {"box": _box, "cylinder": _cylinder, "sphere": _sphere, "capsule": _capsule, "ellipsoid": _ellipsoid,
-            "bottle": _bottle, "cup": _cup, "bowl": _bowl, "mug": _mug, "tool": _tool}
+            "bottle": _bottle, "cup": _cup, "bowl": _bowl, "mug": _mug, "tool": _tool,
+            "slab": _slab, "rounded_box": _rounded_box, "oval_bottle": _oval_bottle, "plate": _plate}
 
 
 # ------------------------------------------------------------------------------------------------ files
@@ -446,7 +511,7 @@ def cache_key(seed: int, per_kind: int) -> str:
 
 
 class PrimitiveObjectSet(ObjectSet):
-    """``per_kind`` generated objects of each of :data:`KINDS`, named ``primitives/<kind>_<NN>``, built
+    """``per_kind`` generated objects of each of ``kinds`` (default :data:`KINDS`), named ``primitives/<kind>_<NN>``, built
     lazily (or all at once with :meth:`build_all`) into ``<cache_dir>/primitives/<key>/``.
 
     ``cache_dir`` defaults to ``$ACTIVEGRASP_CACHE_DIR`` or ``~/.cache/activegrasp``.
@@ -454,14 +519,20 @@ class PrimitiveObjectSet(ObjectSet):
 
     name = "primitives"
 
-    def __init__(self, cache_dir: str | os.PathLike | None = None, per_kind: int = 40, seed: int = 0):
+    def __init__(self, cache_dir: str | os.PathLike | None = None, per_kind: int = 40, seed: int = 0,
+                 kinds: "tuple[str, ...] | list[str]" = KINDS, name: str = "primitives"):
         if int(per_kind) < 1:
             raise ValueError(f"per_kind must be >= 1, got {per_kind}")
-        self.per_kind, self.seed = int(per_kind), int(seed)
+        kinds = tuple(kinds)
+        bad = [k for k in kinds if k not in ALL_KINDS]
+        if bad or not kinds or len(set(kinds)) != len(kinds):
+            raise ValueError(f"kinds must be distinct names among {list(ALL_KINDS)}, got {list(kinds)}")
+        self.per_kind, self.seed, self.kinds, self.name = int(per_kind), int(seed), kinds, str(name)
         base = Path(cache_dir).expanduser() if cache_dir is not None else default_cache_dir()
+        # An object's files depend only on (seed, per_kind, its name), so sets of other kinds share the folder.
         self.root = base / "primitives" / cache_key(self.seed, self.per_kind)
         digits = max(2, len(str(self.per_kind - 1)))
-        self._names = sorted(f"primitives/{k}_{i:0{digits}d}" for k in KINDS for i in range(self.per_kind))
+        self._names = sorted(f"primitives/{k}_{i:0{digits}d}" for k in kinds for i in range(self.per_kind))
         self._meta: dict[str, dict] = {}
 
     def names(self) -> list[str]:
@@ -496,7 +567,7 @@ class PrimitiveObjectSet(ObjectSet):
 
 def kind_of(name: str) -> str:
     """The kind of a primitive's name: ``"primitives/cup_03"`` -> ``"cup"``."""
-    m = re.fullmatch(r"(?:primitives/)?([a-z]+)_\d+", name)
-    if not m or m.group(1) not in KINDS:
+    m = re.fullmatch(r"(?:primitives/)?([a-z_]+?)_\d+", name)
+    if not m or m.group(1) not in ALL_KINDS:
         raise ValueError(f"not a primitive name: {name!r}")
     return m.group(1)

@@ -89,14 +89,16 @@ class GraspDataset(Dataset):
         return k / max(n, 1)
 
 
-_SAME = ("object_set", "outcomes", "reasons", "sources")
+_SAME = ("outcomes", "reasons", "sources")
 
 
 def open_split(roots: "str | os.PathLike | Sequence[str | os.PathLike]", split: str = "train") -> Dataset:
     """The ``split`` of one dataset, or of several concatenated in the order given (e.g. a mined round and a round
-    on other scenes). Datasets that are joined must agree on the object set, the validation objects and the label
-    codes (``outcomes``, ``reasons``, ``sources``), so that a split is the same objects and a code the same label in
-    each; otherwise a ``ValueError`` names the field that differs."""
+    on other scenes). Datasets that are joined must agree on the label codes (``outcomes``, ``reasons``,
+    ``sources``), so that a code is the same label in each, and on which of the objects they share are held out
+    for validation, so that no dataset trains on another's validation objects. Their object sets may differ (e.g.
+    ``"training"`` and ``"shapes"``: the validation objects are chosen by a hash of the name, so they agree on the
+    objects both hold). Otherwise a ``ValueError`` names the field that differs."""
     from torch.utils.data import ConcatDataset
 
     roots = [roots] if isinstance(roots, (str, os.PathLike)) else list(roots)
@@ -106,14 +108,20 @@ def open_split(roots: "str | os.PathLike | Sequence[str | os.PathLike]", split: 
     if len(parts) == 1:
         return parts[0]
     first = parts[0]
-    for ds in parts[1:]:
+    for i, ds in enumerate(parts):
         for key in _SAME:
             if ds.manifest.get(key) != first.manifest.get(key):
-                raise ValueError(f"{ds.root} and {first.root} differ in {key!r}: only datasets of one object set and "
-                                 "label codes can be joined")
-        if sorted(ds.manifest["split"]["val_objects"]) != sorted(first.manifest["split"]["val_objects"]):
-            raise ValueError(f"{ds.root} and {first.root} hold out different validation objects: joining them would "
-                             "train on the other's validation objects")
+                raise ValueError(f"{ds.root} and {first.root} differ in {key!r}: only datasets with the same label "
+                                 "codes can be joined")
+        for other in parts[:i]:
+            val_a, val_b = (set(d.manifest["split"]["val_objects"]) for d in (ds, other))
+            if "objects" in ds.manifest and "objects" in other.manifest:  # else: the whole lists must agree
+                shared = set(ds.manifest["objects"]) & set(other.manifest["objects"])
+                val_a, val_b = val_a & shared, val_b & shared
+            if val_a != val_b:
+                some = sorted(val_a ^ val_b)[:3]
+                raise ValueError(f"{ds.root} and {other.root} hold out different validation objects among the objects "
+                                 f"both hold (e.g. {some}): joining them would train on the other's validation objects")
     return ConcatDataset(parts)
 
 
