@@ -5,6 +5,8 @@ One home for them: the report, the leaderboard and the experiments all use these
 """
 from __future__ import annotations
 
+import functools
+
 import math
 from typing import Sequence
 
@@ -81,10 +83,12 @@ def mcnemar_power(n: int, discordance: float, delta: float, alpha: float = ALPHA
     return float(np.sum(p_d * reject))
 
 
+@functools.lru_cache(maxsize=256)
 def _critical_values(n: int, alpha: float) -> np.ndarray:
     """``mcnemar_critical(m, alpha)`` for m = 0 .. n, vectorised: the binomial quantile, then one step either
     way so that 2 P(X <= k) <= alpha < 2 P(X <= k + 1) holds (in floating point, whose error is far below the
-    gap between neighbouring tail probabilities)."""
+    gap between neighbouring tail probabilities). Cached (read-only): a report's power bisections ask for the
+    same n thousands of times."""
     from scipy.stats import binom
 
     m = np.arange(n + 1)
@@ -93,15 +97,18 @@ def _critical_values(n: int, alpha: float) -> np.ndarray:
     for _ in range(3):
         k = np.where((k >= 0) & ~ok(k), k - 1, k)
         k = np.where(ok(k + 1), k + 1, k)
-    return np.where(ok(k), k, -1)
+    out = np.where(ok(k), k, -1)
+    out.flags.writeable = False
+    return out
 
 
+@functools.lru_cache(maxsize=4096)
 def detectable_difference(n: int, discordance: float, alpha: float = ALPHA, power: float = POWER,
                           tol: float = 1e-4) -> float:
     """The smallest SR difference the exact McNemar test on ``n`` paired trials detects with probability
     ``power`` at level ``alpha``, when trials are discordant at rate ``discordance``; ``nan`` when even the
     largest possible difference (every discordant trial one way: delta = discordance) is not detected that
-    often, or there is no discordance."""
+    often, or there is no discordance. Cached: a report asks for each pair's figure more than once."""
     if n <= 0 or discordance <= 0.0 or mcnemar_power(n, discordance, discordance, alpha) < power:
         return float("nan")
     lo, hi = 0.0, float(discordance)
