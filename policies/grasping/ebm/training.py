@@ -269,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = argparse.ArgumentParser(prog="activegrasp train ebm", description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, nargs="+", help="dataset directory (activegrasp data generate); several "
-                                                             "are joined (one object set and validation split)")
+                                                             "are joined (the same label codes, and the same validation split on the objects they share)")
     ap.add_argument("--out", required=True, help="run directory (created; reused to resume)")
     ap.add_argument("--minutes", type=float, help="stop after this many minutes of this run")
     ap.add_argument("--steps", type=int, help="stop at this many total steps")
