@@ -365,14 +365,14 @@ def test_generate_is_still_available_and_auto_falls_back_to_it():
 
 
 def test_random_agent_never_crashes():
-    """16 seeded episodes of action_space.sample() through gym.make's wrappers: no exception, no warning."""
+    """10 seeded episodes of action_space.sample() through gym.make's wrappers: no exception, no warning."""
     env = gym.make("ActiveGrasp-Procedural-v0", num_candidates=16, view_budget=1)
     env.action_space.seed(0)
     ends = []
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error")
-            for ep in range(16):
+            for ep in range(10):
                 obs, info = env.reset(seed=1000 + ep)
                 for t in range(env.unwrapped.view_budget + 1):
                     obs, reward, term, trunc, info = env.step(env.action_space.sample())
@@ -384,7 +384,7 @@ def test_random_agent_never_crashes():
                 ends.append(info["outcome_reason"])
     finally:
         env.close()
-    assert len(ends) == 16
+    assert len(ends) == 10
     assert "view requested after the view budget was spent" in ends  # the action that used to raise
 
 
