@@ -313,7 +313,7 @@ def test_registered_ids_have_a_time_limit_that_fits_the_protocol():
         ({"image_size": "256"}, r"image_size must be an int in \[256, 1024\] .*got '256'"),
         ({"image_size": (320, 64)}, r"image_size must be .*\(width, height\).*got \(320, 64\)"),
         ({"renderer": "opengl"}, r"renderer must be one of \('tiny', 'egl'\)"),
-        ({"object_set": "kitchen"}, r"object_set must be one of \('procedural', 'ycb', 'primitives', 'training'\)"),
+        ({"object_set": "kitchen"}, r"object_set must be one of \('procedural', 'ycb', 'primitives', 'training', 'shapes'\)"),
         ({"gripper": "free_hand"}, r"gripper must be 'arm'"),
         ({"view_cost": float("nan")}, r"view_cost must be a number in \[0, 1\]"),
         ({"view_cost": -1}, r"view_cost must be a number in \[0, 1\].*negative cost pays for looking.*got -1"),
