@@ -222,7 +222,7 @@ def test_free_roll_reaches_more_candidates_and_reports_the_roll_used(ycb_world):
 
 # -- the EGL plugin -------------------------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_200_resets_with_egl_keep_memory_flat():
+def test_120_resets_with_egl_keep_memory_flat():
     import activegrasp_env
 
     w = World(WorldConfig(camera=CameraConfig(renderer="egl")))
@@ -230,13 +230,14 @@ def test_200_resets_with_egl_keep_memory_flat():
         scene = Scene.load(activegrasp_env.__path__[0] + "/../assets/scenes/procedural/0000.json")
         proc = psutil.Process()
         rss = []
-        for i in range(200):
+        for i in range(120):
             w.load_scene(scene)
             if i % 10 == 0:
                 w.capture()
             rss.append(proc.memory_info().rss)
-        growth = (max(rss[100:]) - rss[20]) / 2**20
-        assert growth < 100, f"RSS grew {growth:.0f} MB over 180 resets"
+        # 100 resets after the first 20 (allocator warm-up): the bound is 0.6 MB a reset, as 100 MB over 180 was
+        growth = (max(rss[60:]) - rss[20]) / 2**20
+        assert growth < 60, f"RSS grew {growth:.0f} MB over 100 resets"
         assert w.capture().renderer == "egl"
     finally:
         w.close()

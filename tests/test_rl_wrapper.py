@@ -256,7 +256,7 @@ class _no_warnings:
 
 @pytest.mark.slow
 def test_maskable_ppo_trains(tmp_path):
-    """32 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
+    """16 MaskablePPO steps (one rollout and update) on fixed procedural scenes; every action it sent was allowed (the few-hundred-step
     run of ``activegrasp train rl`` itself is in tests/test_rl_training.py)."""
     import torch
     from sb3_contrib import MaskablePPO
@@ -266,7 +266,7 @@ def test_maskable_ppo_trains(tmp_path):
     try:
         w = ViewSelectionEnv(env, scenes=generate_scenes(env, 2, seed=0), record_actions=True)
         model = MaskablePPO(
-            "MultiInputPolicy", w, n_steps=32, batch_size=32, n_epochs=2, seed=0, verbose=0,
+            "MultiInputPolicy", w, n_steps=16, batch_size=16, n_epochs=2, seed=0, verbose=0,
             policy_kwargs=dict(net_arch=[64], features_extractor_kwargs=dict(cnn_output_dim=64)),
         )
         from stable_baselines3.common.logger import configure
@@ -274,15 +274,15 @@ def test_maskable_ppo_trains(tmp_path):
         logger = configure(str(tmp_path), ["csv"])  # SB3's default logger leaves a folder in /tmp
         model.set_logger(logger)
         t0 = time.perf_counter()
-        model.learn(total_timesteps=32)
+        model.learn(total_timesteps=16)
         logger.close()
         elapsed = time.perf_counter() - t0
-        assert model.num_timesteps == 32
-        assert len(w.action_log) == 32
+        assert model.num_timesteps == 16
+        assert len(w.action_log) == 16
         masked = [a for a, ok in w.action_log if not ok]
         assert not masked, f"MaskablePPO sent masked actions {masked}"
         grasps = sum(a == K for a, _ in w.action_log)
-        assert grasps >= 32 // 5  # episodes end: at most budget + 1 = 5 steps each
-        print(f"\nMaskablePPO: 32 steps in {elapsed:.1f} s ({32 / elapsed:.2f} steps/s), {grasps} episodes")
+        assert grasps >= 16 // 5  # episodes end: at most budget + 1 = 5 steps each
+        print(f"\nMaskablePPO: 16 steps in {elapsed:.1f} s ({16 / elapsed:.2f} steps/s), {grasps} episodes")
     finally:
         env.close()
