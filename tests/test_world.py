@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,6 +13,18 @@ from activegrasp_env.geometry import look_at, matrix_to_quat, pose_matrix, quat_
 from activegrasp_env.scene import Scene
 from activegrasp_env.types import Grasp, Outcome
 from activegrasp_env.world import World
+
+
+SCENES = Path(__file__).resolve().parents[1] / "assets" / "scenes" / "ycb"
+
+
+def _shipped(w: World, seed: int) -> Scene:
+    """Load the shipped YCB scene generated from ``seed`` (its file records the seed): for tests whose subject is not
+    the generator, loading (0.15 s) instead of generating (about 2 s) the same clutter."""
+    scene = Scene.load(SCENES / f"{seed:04d}.json")
+    assert scene.seed == seed
+    w.load_scene(scene)
+    return scene
 
 from conftest import protocol_members, top_down_grasp
 
@@ -150,7 +163,7 @@ def test_scene_file_errors_are_clear(tmp_path):
 
 def test_save_and_restore_state(ycb_world):
     w = ycb_world
-    w.reset(seed=1)
+    _shipped(w, 1)
     state = w.save_state()
     cam = look_at(np.array([0.5, -0.35, 0.45]), np.array([0.5, 0.0, 0.0]))
     ref = w.render(cam)
@@ -173,7 +186,7 @@ def test_save_and_restore_state(ycb_world):
     w.step(30)
     for a, b in zip(ref_mid, (T for _, T in w.object_poses())):
         assert np.allclose(a, b, atol=1e-5)
-    w.reset(seed=2)
+    _shipped(w, 2)
     with pytest.raises(ValueError, match="earlier scene"):
         w.restore_state(state)
 
@@ -213,13 +226,13 @@ def test_same_seed_same_actions_bitwise_identical(ycb_dir, gripper):
 
 def test_world_history_does_not_leak_into_the_next_scene(ycb_world, ycb_dir):
     w = ycb_world
-    w.reset(seed=4)
+    _shipped(w, 4)
     w.execute_grasps([top_down_grasp(w)])
-    w.reset(seed=9)
+    _shipped(w, 9)
     cam = look_at(np.array([0.5, -0.35, 0.45]), np.array([0.5, 0.0, 0.0]))
     fresh = World(WorldConfig(object_set="ycb", object_set_kwargs={"root": ycb_dir}))
     try:
-        fresh.reset(seed=9)
+        _shipped(fresh, 9)
         assert np.array_equal(w.render(cam).rgb, fresh.render(cam).rgb)
     finally:
         fresh.close()
@@ -228,7 +241,7 @@ def test_world_history_does_not_leak_into_the_next_scene(ycb_world, ycb_dir):
 # -- arm motion ------------------------------------------------------------------------------------------------
 def test_move_camera_to_reachable_view(ycb_world):
     w = ycb_world
-    w.reset(seed=2)
+    _shipped(w, 2)
     c = w.target_position()
     goal = look_at(c + np.array([-0.2, 0.15, 0.3]), c)
     rep = w.move_camera_to(goal)
@@ -243,7 +256,7 @@ def test_move_camera_to_reachable_view(ycb_world):
 
 def test_unreachable_and_colliding_views_are_refused(ycb_world):
     w = ycb_world
-    w.reset(seed=2)
+    _shipped(w, 2)
     q0 = w.arm.q()
     far = look_at(np.array([1.6, 0.0, 0.4]), np.array([1.0, 0.0, 0.0]))
     rep = w.move_camera_to(far)
