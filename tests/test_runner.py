@@ -318,9 +318,17 @@ def test_results_file_lock_and_mixing(tmp_path):
 # ------------------------------------------------------------------------------------------------- simulator runs
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
+    from benchmarks.records import sitting_code_revision
+
     out = tmp_path_factory.mktemp("quick1")
+    # the revision the runner records (looked up once per process): a commit landing later in a long test session
+    # must not fail the check below
+    _REVISION_AT_RUN.append(sitting_code_revision())
     summary = run("quick", ["random+antipodal"], out, workers=1, progress=False)
     return summary
+
+
+_REVISION_AT_RUN: list = []
 
 
 def test_quick_protocol_end_to_end(quick_run):
@@ -388,8 +396,8 @@ def test_records_say_where_they_came_from_and_reuse_keeps_to_one_host(quick_run,
         assert r["host_facts"]["torch_threads"] == 1  # the runner's default: one torch thread per worker
     log = json.loads((quick_run.path.parent / "quick.runs.jsonl").read_text().splitlines()[0])
     assert log["host_facts"]["bits_key"] == quick_run.records[0]["host_facts"]["bits_key"]
-    from activegrasp_env.revision import code_revision
-    assert log["code_revision"] == code_revision() and (log["code_revision"] is None or len(log["code_revision"]) >= 40)
+    assert log["code_revision"] == _REVISION_AT_RUN[-1]
+    assert log["code_revision"] is None or len(log["code_revision"]) >= 40
     # a donor file "from another host": the same records with other host facts
     other = {**quick_run.records[0]["host_facts"], "cpu_vendor": "OtherVendor", "aten_capability": "DEFAULT"}
     other["bits_key"] = bits_key(other)
