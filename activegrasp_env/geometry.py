@@ -103,3 +103,13 @@ def fibonacci_sphere(n: int) -> np.ndarray:
     r = np.sqrt(np.clip(1.0 - z * z, 0.0, 1.0))
     phi = i * np.pi * (3.0 - np.sqrt(5.0))
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def grasp_sketch_points(row, approach_m: float = 0.06) -> np.ndarray:
+    """(4, 3) world points that sketch a grasp row ``[x y z qx qy qz qw width]`` in a picture: the two fingertips
+    (along the grasp frame's y axis, ``width`` apart), the centre, and a point ``approach_m`` back along the
+    approach (+z), for the thumbnails, the replay and the third-person view."""
+    row = np.asarray(row, dtype=np.float64)
+    q = row[3:7] / (np.linalg.norm(row[3:7]) or 1.0)
+    p, R, w = row[:3], quat_to_matrix(q), float(row[7])
+    return np.stack([p - 0.5 * w * R[:, 1], p + 0.5 * w * R[:, 1], p, p - approach_m * R[:, 2]])

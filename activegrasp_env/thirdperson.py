@@ -6,7 +6,7 @@ from PIL import Image, ImageDraw
 
 from .camera import Camera
 from .config import CameraConfig
-from .geometry import look_at
+from .geometry import grasp_sketch_points, look_at
 
 _EYE = np.array([1.25, -0.75, 0.85])
 _AT = np.array([0.4, 0.0, 0.15])
@@ -18,8 +18,10 @@ def _project(K: np.ndarray, cam_from_world: np.ndarray, pts: np.ndarray) -> np.n
     return (pc[:, :2] / z) @ K[:2, :2].T + K[:2, 2]
 
 
-def render_third_person(world, candidates: np.ndarray | None = None, size: tuple[int, int] = (480, 360)) -> np.ndarray:
-    """(H, W, 3) uint8 image of the world from a fixed viewpoint, with frustum and candidate positions drawn."""
+def render_third_person(world, candidates: np.ndarray | None = None, size: tuple[int, int] = (480, 360),
+                        grasp: np.ndarray | None = None) -> np.ndarray:
+    """(H, W, 3) uint8 image of the world from a fixed viewpoint, with frustum and candidate positions drawn, and
+    ``grasp`` (a grasp row ``[x y z qx qy qz qw width]``) sketched in yellow: fingertips joined, approach line."""
     cam = Camera(world.client, CameraConfig(width=size[0], height=size[1], fov_y_deg=45.0, renderer="tiny"))
     pose = look_at(_EYE, _AT)
     view = cam.render(pose)
@@ -38,4 +40,9 @@ def render_third_person(world, candidates: np.ndarray | None = None, size: tuple
     for i in range(1, 5):
         draw.line([uv[0], uv[i]], fill=(255, 40, 40), width=2)
         draw.line([uv[i], uv[1 + i % 4]], fill=(255, 40, 40), width=2)
+    if grasp is not None:
+        a, b, c, back = (tuple(map(float, x)) for x in _project(K, inv, grasp_sketch_points(grasp)))
+        for (p, q), width in (((back, c), 2), ((a, b), 3)):
+            draw.line([p, q], fill=(0, 0, 0), width=width + 2)
+            draw.line([p, q], fill=(255, 200, 0), width=width)
     return np.asarray(img)

@@ -22,6 +22,7 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``site/data``             the results website: records -> the page's data, grouped by protocol version
 ``site/thumbnails``       the website's thumbnails: recorded trials re-run, their views, caps and grasps drawn
 ``site/page``             the website's folder: ``index.html`` (style, script, data inline), plots, thumbnails
+``kept_views``            ``bench run --keep-views``: each trial drawn by its worker, saved beside the results
 ``replay``                ``activegrasp replay``: a video of one trial through its views and its grasp
 ``view_stats``            which views each method chose, from the records
 ``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots

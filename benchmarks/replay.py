@@ -129,7 +129,7 @@ class _Recorder:
         from .view_sheet import SheetStyle, _font, _tiles
 
         c = self.config
-        scene = render_third_person(self.world, self.candidates, size=c.size)
+        scene = render_third_person(self.world, self.candidates, size=c.size, grasp=grasp)
         if view is None:
             view = self.world.render(self.world.camera_pose())
         rgb, depth = _tiles(view, SheetStyle(scale=c.view_scale))

@@ -30,6 +30,7 @@ from typing import Iterable
 
 from .backends import BACKENDS, WorkerSetup, import_ray, run_inline, run_processes, run_ray
 from .host import describe, host_facts, record_bits_key
+from .kept_views import KEPT_KEY, save_kept
 from .methods import parse_methods
 from .protocol import Protocol, ProtocolError, load_protocol, protocol_hash, trial_hashes, trial_list
 from .records import (RecordsError, ResultsFile, ResultsLocked, RunContext, SittingLog, latest_records,
@@ -103,7 +104,8 @@ def reusable_records(sources: Iterable[str | os.PathLike], version: str) -> dict
 def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | os.PathLike, workers: int = 1,
         backend: str = "process", address: str | None = None, threads: int | None = 1, progress: bool = True,
         retry_errors: bool = False, limit: int | None = None,
-        reuse: Iterable[str | os.PathLike] | None = None, reuse_across_hosts: bool = False) -> RunSummary:
+        reuse: Iterable[str | os.PathLike] | None = None, reuse_across_hosts: bool = False,
+        keep_views: bool = False) -> RunSummary:
     """Run every (method, trial) of ``protocol`` not yet in ``<out>/<protocol>.jsonl``; returns a summary.
 
     ``workers``: processes (or Ray actors); 0 runs in this process (process backend only). ``threads``: torch
@@ -116,6 +118,8 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
     to wall times). Only records of a bit-compatible host (same :func:`benchmarks.host.bits_key`) are copied;
     ``reuse_across_hosts`` copies the others too (their ``host_facts`` say where they came from). Resuming a
     results file written on another host is allowed (every record keeps its own host facts) and warned about.
+    ``keep_views``: the workers draw every trial they run, saved in ``<out>/<protocol>.views/`` for the results
+    website (:mod:`benchmarks.kept_views`; the records are the same either way).
     """
     if backend not in BACKENDS:
         raise RunError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")
@@ -183,7 +187,8 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             units = units[:limit]
         scenes = {f: json.loads(Path(f).read_text()) for f in dict.fromkeys(t.scene_file for _, t in units)}
         setup = WorkerSetup(proto, digest, len(trials), threads, scenes,
-                            RunContext(proto.name, digest, len(trials), version, proto.renderer, here))
+                            RunContext(proto.name, digest, len(trials), version, proto.renderer, here),
+                            keep_views=bool(keep_views))
         n_workers = workers if workers is not None else 1
         if backend == "ray":
             stream = run_ray(units, setup, workers, address)
@@ -207,7 +212,12 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
         try:
             sitting.beat(entry(True))
             for rec in stream:
+                kept = rec.pop(KEPT_KEY, None)
                 rec["trial_hash"] = fingerprints[int(rec["trial"])]
+                if kept is not None:  # before the record: a record on file has its views (unless they failed)
+                    if save_kept(path, rec, kept) is None:
+                        print(f"--keep-views: trial {rec['trial']} of {rec['method']} was not drawn: {kept.get('error')}",
+                              file=sys.stderr)
                 results.append(rec)
                 ran += 1
                 sitting.beat(entry(True))
@@ -327,6 +337,11 @@ def main(argv: list[str] | None = None) -> int:
                          "bit-compatible host are copied")
     ap.add_argument("--reuse-across-hosts", action="store_true",
                     help="with --reuse: copy records made on other hosts too (they keep their host facts)")
+    ap.add_argument("--keep-views", action="store_true",
+                    help="draw every trial's views (colour and depth, target outlined, the executed grasp, the "
+                         "candidate cap with the selector's scores) into OUT/<protocol>.views/ for `bench report "
+                         "--html`, which then shows every trial without re-running it (about 50 kB per trial and "
+                         "method; the records are the same)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-table", action="store_true", help="do not print the table at the end")
     a = ap.parse_args(argv)
@@ -336,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
                       threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
-                      reuse=a.reuse, reuse_across_hosts=a.reuse_across_hosts)
+                      reuse=a.reuse, reuse_across_hosts=a.reuse_across_hosts, keep_views=a.keep_views)
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2

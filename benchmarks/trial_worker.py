@@ -27,8 +27,11 @@ class TrialWorker:
     first use and reused. :meth:`run` never raises (an Exception becomes an ``"error"`` record)."""
 
     def __init__(self, protocol: Protocol, protocol_digest: str, num_trials: int, threads: int | None = 1,
-                 scenes: dict[str, dict] | None = None):
+                 scenes: dict[str, dict] | None = None, keep_views: bool = False):
         self.protocol = protocol
+        self.keep_views = bool(keep_views)
+        """Draw each trial's thumbnails and send them with its record, under :data:`benchmarks.kept_views.KEPT_KEY`
+        (``bench run --keep-views``; the runner takes them out before writing the record)."""
         self.scenes = dict(scenes or {})
         """scene file -> its contents, read by the runner (so a remote worker needs no copy of the scene files)."""
         self._envs: dict[tuple, Any] = {}
@@ -130,7 +133,12 @@ class TrialWorker:
         rec["timings"] = {k: (round(v, 4) if isinstance(v, float) else [round(x, 4) for x in v] if isinstance(v, list)
                               else v) for k, v in timings.items()}
         rec["wall_s"] = round(time.perf_counter() - t_start, 4)
-        return jsonable(rec)
+        out = jsonable(rec)
+        if self.keep_views and "table" not in rec:
+            from .kept_views import KEPT_KEY, kept_payload
+
+            out[KEPT_KEY] = kept_payload(out, ep)
+        return out
 
     def _forget(self, env_key, method: Method) -> None:
         """After an error: rebuild the env and the method's policies before their next trial."""
@@ -159,13 +167,13 @@ def _exit_with_parent(poll_s: float = 1.0) -> None:
 
 
 def worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None,
-                scenes: dict[str, dict]) -> None:
+                scenes: dict[str, dict], keep_views: bool = False) -> None:
     """A worker process: trials in, records out, until told to stop or the parent goes away."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     _exit_with_parent()
-    worker = TrialWorker(protocol, digest, num_trials, threads, scenes)
+    worker = TrialWorker(protocol, digest, num_trials, threads, scenes, keep_views)
     try:
         while True:
             try:

@@ -50,3 +50,31 @@ def test_replay_bad_input_is_named(tmp_path, capsys):
                      str(tmp_path / "a.gif"), "--size", "160x120"]) == 2
     assert "each in [256, 1920]" in capsys.readouterr().err
     assert not (tmp_path / "a.gif").exists()
+
+
+def test_the_third_person_view_sketches_the_grasp_where_it_projects():
+    """The grasp drawn into the third-person render: yellow pixels appear around the projection of the grasp
+    centre, and nothing changes far from it."""
+    from activegrasp_env.config import WorldConfig
+    from activegrasp_env.thirdperson import _AT, _EYE, render_third_person
+    from activegrasp_env.world import World
+
+    world = World(WorldConfig())
+    try:
+        row = np.array([0.45, 0.05, 0.12, 1.0, 0.0, 0.0, 0.0, 0.08])  # pointing down, fingers along world y
+        plain, drawn = render_third_person(world, size=(320, 256)), render_third_person(world, size=(320, 256), grasp=row)
+    finally:
+        world.close()
+    diff = np.abs(plain.astype(int) - drawn.astype(int)).sum(axis=2) > 0
+    ys, xs = np.nonzero(diff)
+    assert 30 < len(ys) < 0.05 * diff.size
+    yellow = (drawn[..., 0] > 200) & (drawn[..., 1] > 150) & (drawn[..., 2] < 80) & diff
+    assert yellow.sum() > 10
+    # the drawing lies around where the grasp centre projects (a 320 x 256 view, fov 45 deg, from _EYE to _AT)
+    from activegrasp_env.geometry import look_at
+    from activegrasp_env.thirdperson import _project
+
+    f = 128 / np.tan(np.deg2rad(22.5))
+    K = np.array([[f, 0, 160], [0, f, 128], [0, 0, 1.0]])
+    (u, v), = _project(K, np.linalg.inv(look_at(_EYE, _AT)), row[None, :3])
+    assert abs(np.median(xs) - u) < 25 and abs(np.median(ys) - v) < 25

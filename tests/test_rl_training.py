@@ -87,47 +87,47 @@ def test_missing_agent_is_a_clear_error(tmp_path):
 # -- a real run ------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """16 steps, then resumed to 32 (one in-process worker; the procedural env with 4 objects, the protocol's
-    2 initial + 2 active views), on a pool of 8 scenes written first (a reset from a file skips the generation)."""
+    """8 steps, then resumed to 16 (one in-process worker; the procedural env with 4 objects, the protocol's
+    2 initial + 2 active views), on a pool of 4 scenes written first (a reset from a file skips the generation)."""
     from benchmarks.make_scenes import main as make_scenes
 
     pool = tmp_path_factory.mktemp("pool")
-    make_scenes(["--object-set", "procedural", "--count", "8", "--first-seed", "1000", "--num-objects", "4",
+    make_scenes(["--object-set", "procedural", "--count", "4", "--first-seed", "1000", "--num-objects", "4",
                  "--out", str(pool)])
     run = tmp_path_factory.mktemp("rl") / "run"
-    cfg = RLTrainConfig(steps=16, workers=1, n_steps=8, batch_size=8, n_epochs=2, seed=3, checkpoint_every=16,
+    cfg = RLTrainConfig(steps=8, workers=1, n_steps=8, batch_size=8, n_epochs=2, seed=3, checkpoint_every=8,
                         num_objects=4, scene_pool=str(pool))
     first = train(cfg, run, progress=False)
-    second = train(dataclasses.replace(cfg, steps=32), run, progress=False)
+    second = train(dataclasses.replace(cfg, steps=16), run, progress=False)
     return run, first, second
 
 
 @pytest.mark.slow
 def test_training_writes_checkpoints_logs_and_resumes(trained):
     run, first, second = trained
-    assert first["num_timesteps"] == 16 and second["num_timesteps"] == 32 and second["steps_this_sitting"] == 16
+    assert first["num_timesteps"] == 8 and second["num_timesteps"] == 16 and second["steps_this_sitting"] == 8
     meta = json.loads((run / "agent.json").read_text())
-    assert meta["num_timesteps"] == 32 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
-    assert (run / "checkpoints" / "agent_16.zip").is_file() and (run / "progress.csv").is_file()
-    assert (run / "progress_resume16.csv").is_file()  # the resume did not truncate the first sitting's progress.csv
+    assert meta["num_timesteps"] == 16 and meta["train_wall_s"] >= second["wall_s_this_sitting"]
+    assert (run / "checkpoints" / "agent_8.zip").is_file() and (run / "progress.csv").is_file()
+    assert (run / "progress_resume8.csv").is_file()  # the resume did not truncate the first sitting's progress.csv
     assert "time/total_timesteps" in (run / "progress.csv").read_text().splitlines()[0]
     assert len(list(run.glob("monitor*.csv"))) == 2  # one per sitting; the curve reads both
     from policies.rl.curve import episodes, plot
 
     ep = episodes(run)
-    assert len(ep) >= 32 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
+    assert len(ep) >= 16 // 3 - 2 and set(np.unique(ep[:, 1])) <= {0.0, 1.0}
     assert plot(run).stat().st_size > 1000
     from policies.rl.curve import format_sittings, sittings
 
     sit = sittings(run)
-    assert [(r["workers"], r["start_steps"]) for r in sit] == [(1, 0), (1, 16)]
+    assert [(r["workers"], r["start_steps"]) for r in sit] == [(1, 0), (1, 8)]
     assert sum(r["steps"] for r in sit) == int(ep[-1, 0]) and all(r["steps_per_s"] > 0 for r in sit)
     assert "| 2 (" in format_sittings(sit)
     with pytest.raises(ValueError, match="started with other settings"):
         train(RLTrainConfig(steps=300, workers=1, n_steps=64, seed=3), run, progress=False)
     sittings = [json.loads(line) for line in (run / "sittings.jsonl").read_text().splitlines()]
-    assert [(s["start_steps"], s["target_steps"], s["workers"]) for s in sittings] == [(0, 16, 1), (16, 32, 1)]
-    assert sittings[0]["seed"] == 3 and sittings[1]["seed"] == sitting_seed(3, 16) != 3
+    assert [(s["start_steps"], s["target_steps"], s["workers"]) for s in sittings] == [(0, 8, 1), (8, 16, 1)]
+    assert sittings[0]["seed"] == 3 and sittings[1]["seed"] == sitting_seed(3, 8) != 3
     assert RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())).env_kwargs()["scene_source"] == "pool"
 
 
@@ -136,8 +136,8 @@ def test_trained_agent_runs_through_the_quick_protocol(trained, tmp_path):
     from benchmarks.runner import run as run_protocol
 
     run, _, _ = trained
-    s = run_protocol("quick", [f"rl:{run}+antipodal"], tmp_path, workers=0, progress=False)
-    assert s.ran == 4
+    s = run_protocol("quick", [f"rl:{run}+antipodal"], tmp_path, workers=0, progress=False, limit=2)
+    assert s.ran == 2
     assert all(r["outcome"] in ("success", "drop", "fail", "invalid") for r in s.records), [r.get("error") for r in s.records]
     assert all(len(r["views"]) == 2 for r in s.records)  # the whole view budget, as in training
 

@@ -25,7 +25,8 @@ from benchmarks.records import read_jsonl
 from benchmarks.site import SiteConfig, SiteError, build_site
 from benchmarks.site.data import disagree, group_data, load_groups, parse_trials
 from benchmarks.site.page import DATA_ID
-from benchmarks.site.thumbnails import file_stem, grasp_points, project
+from activegrasp_env.geometry import grasp_sketch_points as grasp_points
+from benchmarks.site.thumbnails import file_stem, project
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "site" / "quick.jsonl"
@@ -450,3 +451,68 @@ def test_the_disagree_filter_in_chromium(chromium, tmp_path):
     shown = [t["data-trial"] for t in d.trials if "hidden" not in t["class"].split()]
     assert shown == split and d.count == f"{len(split)} of {len(data['trials'])} trials shown"
     assert len(d.methods) == len(data["methods"]) == 7 and d.thumbs == []
+
+
+# ------------------------------------------------------------------------------------------------- views kept at run time
+@pytest.fixture(scope="module")
+def kept(tmp_path_factory):
+    """`bench run --keep-views` of quick trial 0 of random+antipodal (in this process), and the site of its results."""
+    from benchmarks import runner
+
+    res = tmp_path_factory.mktemp("kept")
+    rc = runner.main(["--protocol", "quick", "--methods", DRAWN[0], "--out", str(res), "--limit", "1", "--workers", "0",
+                      "--keep-views", "--no-progress", "--no-table"])
+    assert rc == 0
+    out = tmp_path_factory.mktemp("kept_site")
+    build_site([res], SiteConfig(out=out, plots=False, progress=False))
+    return res, out
+
+
+def test_views_kept_at_run_time_are_what_a_re_render_draws(site, kept, monkeypatch):
+    """The worker's drawing of the trial it ran is the re-render's, byte for byte (same host, same episode), its
+    record is the re-run's, and the record file holds nothing of the drawing."""
+    res, out = kept
+    (rec,) = read_jsonl(res / "quick.jsonl")
+    assert not any(k.startswith("_") for k in rec)  # the drawing went to quick.views/, not into the record
+    stem = file_stem(DRAWN[0])
+    saved = json.loads((res / "quick.views" / "0" / f"{stem}.json").read_text())
+    rerun = page_data(site / "index.html")["groups"][0]["renders"]["0"][DRAWN[0]]
+    assert {k: rec.get(k) for k in rerun["rerun"]} == rerun["rerun"]  # the same episode as a worker without views
+    assert saved["host"] == "run" and saved["differences"] == [] and saved["cap"] == rerun["cap"]
+    assert [v["label"] for v in saved["views"]] == [v["label"] for v in rerun["views"]]
+    for mine, theirs in zip(saved["views"], rerun["views"]):
+        for kind in ("rgb", "depth"):
+            assert (res / "quick.views" / "0" / mine[kind]).read_bytes() == (site / theirs[kind]).read_bytes()
+    (g,) = page_data(out / "index.html")["groups"]
+    entry = g["renders"]["0"][DRAWN[0]]
+    assert entry["host"] == "run" and all((out / v[k]).is_file() for v in entry["views"] for k in ("rgb", "depth"))
+    assert any("drawn at run time" in n for n in g["notes"])
+    # a build asked to re-render the trial shows the kept drawing and runs nothing (no trial worker is made)
+    from benchmarks.site import thumbnails
+
+    def no_worker(group):
+        raise AssertionError("a kept trial was re-run")
+
+    monkeypatch.setattr(thumbnails, "_worker", no_worker)
+    build_site([res], SiteConfig(out=out, trials=[0], plots=False, progress=False))
+    assert page_data(out / "index.html")["groups"][0]["renders"]["0"][DRAWN[0]]["host"] == "run"
+
+
+def test_a_kept_drawing_of_another_record_is_not_shown(kept, tmp_path):
+    res, _ = kept
+    other = tmp_path / "res"
+    shutil.copytree(res, other)
+    path = other / "quick.jsonl"
+    path.write_text("".join(json.dumps({**r, "views": [1, 2]}) + "\n" for r in read_jsonl(path)))  # run again since
+    out = tmp_path / "site"
+    build_site([other], SiteConfig(out=out, plots=False, progress=False))
+    assert page_data(out / "index.html")["groups"][0]["renders"] == {}
+
+
+def test_kept_views_in_headless_chromium(kept, chromium, tmp_path):
+    _, out = kept
+    dom = _browser(chromium, tmp_path, "--dump-dom", (out / "index.html").resolve().as_uri())
+    d = _Dom()
+    d.feed(dom)
+    assert d.ready and len(d.thumbs) >= 6 and all(t.get("data-loaded") == "1" for t in d.thumbs)
+    assert "Drawn at run time from the recorded episode" in dom

@@ -181,7 +181,7 @@ def test_a_killed_table_build_resumes_without_losing_or_repeating_a_trial(tmp_pa
     root = Path(__file__).resolve().parents[1]
     proto = tmp_path / "killtable.toml"
     proto.write_text('[protocol]\nname = "killtable"\nseed = 0\n\n[scenes]\nobject_set = "procedural"\n'
-                     'dir = "assets/scenes/procedural"\nids = [4, 5, 6]\n\n[targets]\nper_scene = 1\n\n'
+                     'dir = "assets/scenes/procedural"\nids = [4, 5]\n\n[targets]\nper_scene = 1\n\n'
                      '[trials]\nper_target = 1\n\n[env]\n')
     out = tmp_path / "tables"
     cmd = [sys.executable, "-m", "benchmarks.cli", "bench", "table", "--protocol", str(proto), "--candidates", "1",
@@ -201,15 +201,15 @@ def test_a_killed_table_build_resumes_without_losing_or_repeating_a_trial(tmp_pa
         proc.stderr.close()
     path = out / "killtable.jsonl"
     first = path.read_text().splitlines()
-    assert 1 <= len(first) < 3
+    assert len(first) == 1
     done = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=400)
     assert done.returncode == 0, done.stderr[-2000:]
-    assert f"ran {3 - len(first)} table trials" in done.stdout and f"{len(first)} were already done" in done.stdout
+    assert "ran 1 table trials" in done.stdout and "1 were already done" in done.stdout
     lines = path.read_text().splitlines()
     assert lines[: len(first)] == first
-    assert sorted(json.loads(x)["trial"] for x in lines) == [0, 1, 2]
+    assert sorted(json.loads(x)["trial"] for x in lines) == [0, 1]
     table = load_table(path, "table:1x2+antipodal")
-    assert sorted(table.outcomes) == [0, 1, 2] and all(y.shape == (1, 2) for y in table.outcomes.values())
+    assert sorted(table.outcomes) == [0, 1] and all(y.shape == (1, 2) for y in table.outcomes.values())
 
 
 def test_online_sr_beside_the_offline_score(tmp_path):

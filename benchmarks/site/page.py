@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
+from ..kept_views import import_kept
 from ..plots import plot_all
 from .data import SiteError, group_data, load_groups, trials_to_render
 from .thumbnails import ThumbnailStyle, render_group
@@ -82,6 +83,9 @@ def build_site(paths: Sequence[str | Path], config: SiteConfig) -> SiteResult:
         methods = None
         if config.methods is not None:
             methods = [m for m in config.methods if m in data["order"]]
+        kept = import_kept(g, out)  # drawn at run time (bench run --keep-views): shown, never re-rendered
+        if kept:
+            data["notes"].append(f"{kept} of {len(g.records)} runs were drawn at run time (bench run --keep-views)")
         renders, notes = render_group(g, chosen, out, config.style, config.progress, methods)
         data["renders"], data["notes"] = renders, data["notes"] + notes
         for n in notes:

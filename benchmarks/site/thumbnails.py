@@ -24,6 +24,8 @@ from typing import Sequence
 import numpy as np
 from PIL import Image, ImageDraw
 
+from activegrasp_env.geometry import grasp_sketch_points
+
 from ..view_sheet import SheetStyle, _tiles
 from .data import Group, _slug
 
@@ -47,24 +49,6 @@ class ThumbnailStyle:
     """Length of the approach line drawn behind the grasp centre, metres."""
 
 
-def _quat_matrix(q: Sequence[float]) -> np.ndarray:
-    """3x3 rotation of a unit quaternion (x, y, z, w)."""
-    x, y, z, w = (float(v) for v in q)
-    n = math.sqrt(x * x + y * y + z * z + w * w) or 1.0
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-def grasp_points(row: Sequence[float], approach_m: float = 0.06) -> np.ndarray:
-    """(4, 3) world points of a grasp row ``[x y z qx qy qz qw width]``: the two fingertips (along the grasp
-    frame's y axis, ``width`` apart), the centre, and a point ``approach_m`` back along the approach (+z)."""
-    row = np.asarray(row, dtype=np.float64)
-    p, R, w = row[:3], _quat_matrix(row[3:7]), float(row[7])
-    return np.stack([p - 0.5 * w * R[:, 1], p + 0.5 * w * R[:, 1], p, p - approach_m * R[:, 2]])
-
-
 def project(points: np.ndarray, pose: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(pixel coordinates (N, 2), in front of the camera (N,)) of world points seen by a camera with world-from-
     camera ``pose`` (OpenCV) and intrinsics ``K`` (pixel centres at half-integers, as the unprojection)."""
@@ -80,7 +64,7 @@ def draw_grasp(tile: np.ndarray, row: Sequence[float], pose: np.ndarray, K: np.n
                style: ThumbnailStyle) -> np.ndarray:
     """``tile`` (a view scaled by ``scale``) with the grasp drawn: a bar between the fingertips, a dot at the
     centre and the approach line; unchanged if the grasp is behind the camera."""
-    uv, front = project(grasp_points(row, style.approach_m), pose, K)
+    uv, front = project(grasp_sketch_points(row, style.approach_m), pose, K)
     if not front.all():
         return tile
     uv = (uv + 0.5) * scale
@@ -184,7 +168,7 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
 
             ep = Episode()
             rerun = worker.run(method, trial_list[t], episode=ep)
-            entry = _draw(rec, rerun, ep, root / str(t), out, style)
+            entry = write_entry(*draw_entry(rec, rerun, ep, style), root / str(t), out)
             key = record_bits_key(rec)
             entry["host"] = "unrecorded" if key is None else "same" if key == here else "other"
             (root / str(t) / f"{file_stem(m)}.json").write_text(json.dumps(entry))
@@ -229,18 +213,22 @@ def _worker(group: Group):
     return TrialWorker(proto, digest, len(trials), threads=1), trials, None
 
 
-def _draw(rec: dict, rerun: dict, ep, folder: Path, out: Path, style: ThumbnailStyle) -> dict:
-    """Write the thumbnails of one re-run episode; returns its page entry."""
+def draw_entry(rec: dict, rerun: dict, ep, style: ThumbnailStyle) -> tuple[dict, dict[str, bytes]]:
+    """The page entry of one episode and its thumbnails: (entry, JPEG file name -> bytes). The entry's views name
+    their files as in the dict; :func:`write_entry` puts them in a folder. ``rerun`` is the episode's own record
+    (the re-run's, or the record itself when drawn at run time)."""
+    import io
+
     from activegrasp_env.observation import views_from_observation
 
-    folder.mkdir(parents=True, exist_ok=True)
     slug = file_stem(rec["method"])
     obs = ep.observation
     entry: dict = {"stamp": _stamp(rec), "views": [], "differences": compare(rec, rerun),
                    "rerun": {k: rerun.get(k) for k in ("outcome", "reason", "p_success", "executed_index", "views")}}
+    images: dict[str, bytes] = {}
     if obs is None:  # the episode stopped before its grasp decision (an error record)
         entry["error"] = rerun.get("reason") or "the re-run stopped before the grasp"
-        return entry
+        return entry, images
     views = views_from_observation(obs)
     sheet = SheetStyle(scale=style.scale)
     K = np.asarray(obs["intrinsics"], dtype=np.float64)
@@ -255,11 +243,24 @@ def _draw(rec: dict, rerun: dict, ep, folder: Path, out: Path, style: ThumbnailS
             depth = draw_grasp(depth, grasp, view.pose, K, style.scale, style)
         files = {}
         for kind, tile in (("rgb", rgb), ("depth", depth)):
-            path = folder / f"{slug}_{i}_{kind}.jpg"
-            Image.fromarray(tile).save(path, quality=style.jpeg_quality, optimize=True)
-            files[kind] = path.relative_to(out).as_posix()
+            name = f"{slug}_{i}_{kind}.jpg"
+            buf = io.BytesIO()
+            Image.fromarray(tile).save(buf, format="JPEG", quality=style.jpeg_quality, optimize=True)
+            images[name] = buf.getvalue()
+            files[kind] = name
         label = f"initial {i + 1}" if i < n_init else f"view {i - n_init + 1}"
         entry["views"].append({**files, "label": label + (" + grasp" if last and grasp is not None else "")})
     entry["cap"] = _cap(obs, list(ep.chosen_views), list(ep.view_scores))
     entry["grasp_drawn"] = grasp is not None
-    return entry
+    return entry, images
+
+
+def write_entry(entry: dict, images: dict[str, bytes], folder: Path, out: Path) -> dict:
+    """Write ``images`` into ``folder`` and return ``entry`` with its views' files named relative to ``out`` (the
+    site folder); the entry itself is the caller's to save (last, so an entry on disk has all its images)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, data in images.items():
+        (folder / name).write_bytes(data)
+    rel = folder.relative_to(out).as_posix()
+    views = [{**v, "rgb": f"{rel}/{v['rgb']}", "depth": f"{rel}/{v['depth']}"} for v in entry.get("views", [])]
+    return {**entry, "views": views}

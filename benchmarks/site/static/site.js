@@ -215,6 +215,8 @@
                     same: " (on the host that made the record: the code or a model changed since the run)" }[render.host] || "";
       card.append(el("div", { class: "differs", text: "Re-run here differs from the record" + why + ": " +
         render.differences.join("; ") + ". The thumbnails show the re-run." }));
+    } else if (render.host === "run") {
+      card.append(el("div", { class: "same", text: "Drawn at run time from the recorded episode (bench run --keep-views)." }));
     } else {
       card.append(el("div", { class: "same", text: "Re-run here reproduced the record (same views, outcome and p_S)." }));
     }
