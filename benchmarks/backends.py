@@ -35,8 +35,9 @@ class WorkerSetup:
     """scene file -> its contents."""
     context: RunContext
     """The shared record fields, for the records of crashed workers."""
-    keep_views: bool = False
-    """Workers draw each trial's thumbnails and send them with its record (:mod:`benchmarks.kept_views`)."""
+    keep_views: Any = False
+    """True or a :class:`~benchmarks.site.thumbnails.ThumbnailStyle`: workers draw each trial's thumbnails and send
+    them with its record (:mod:`benchmarks.kept_views`)."""
 
     def args(self) -> tuple:
         return self.protocol, self.digest, self.num_trials, self.threads, self.scenes, self.keep_views
@@ -131,7 +132,7 @@ class _RayWorker:
     """The Ray actor: one TrialWorker per actor (made a remote class in :func:`run_ray`)."""
 
     def __init__(self, protocol: Protocol, digest: str, num_trials: int, threads: int | None, scenes: dict,
-                 keep_views: bool = False):
+                 keep_views: Any = False):
         self.worker = TrialWorker(protocol, digest, num_trials, threads, scenes, keep_views)
 
     def run(self, method: dict, trial: dict) -> dict:

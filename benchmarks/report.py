@@ -320,10 +320,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="with --html: re-run exactly these trials for thumbnails, e.g. '37' or '1,5,9' or '0-3'")
     ap.add_argument("--thumbnail-methods", metavar="METHOD", nargs="+", default=None,
                     help="with --html: re-run only these methods for thumbnails (default: all of them)")
+    ap.add_argument("--workers", metavar="N", type=int, default=None,
+                    help="with --html: re-run trials for thumbnails in N worker processes (default 1: in this process)")
     ap.add_argument("--no-progress", action="store_true", help="with --html: no progress bar while re-running trials")
     a = ap.parse_args(argv)
-    if a.html is None and (a.thumbnails is not None or a.trials is not None or a.thumbnail_methods is not None):
-        ap.error("--thumbnails, --trials and --thumbnail-methods belong to --html DIR")
+    if a.html is None and (a.thumbnails is not None or a.trials is not None or a.thumbnail_methods is not None
+                           or a.workers is not None):
+        ap.error("--thumbnails, --trials, --thumbnail-methods and --workers belong to --html DIR")
     if a.html is not None and (a.leaderboard or a.readme or a.table or a.out):
         ap.error("--html builds the website alone; run --out/--leaderboard/--doc/--table in another call")
     if a.html is not None:
@@ -372,7 +375,7 @@ def _html_main(a) -> int:
         config = SiteConfig(out=Path(a.html), thumbnails=0 if a.thumbnails is None else a.thumbnails,
                             trials=parse_trials(a.trials) if a.trials is not None else None,
                             methods=a.thumbnail_methods, plots=not a.no_plots,
-                            progress=not a.no_progress)
+                            progress=not a.no_progress, workers=1 if a.workers is None else a.workers)
         result = build_site(a.results, config)
     except (SiteError, ReportError) as e:
         print(f"activegrasp bench report: {e}", file=sys.stderr)

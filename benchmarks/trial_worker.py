@@ -27,11 +27,12 @@ class TrialWorker:
     first use and reused. :meth:`run` never raises (an Exception becomes an ``"error"`` record)."""
 
     def __init__(self, protocol: Protocol, protocol_digest: str, num_trials: int, threads: int | None = 1,
-                 scenes: dict[str, dict] | None = None, keep_views: bool = False):
+                 scenes: dict[str, dict] | None = None, keep_views=False):
         self.protocol = protocol
-        self.keep_views = bool(keep_views)
-        """Draw each trial's thumbnails and send them with its record, under :data:`benchmarks.kept_views.KEPT_KEY`
-        (``bench run --keep-views``; the runner takes them out before writing the record)."""
+        self.keep_views = keep_views
+        """True or a :class:`~benchmarks.site.thumbnails.ThumbnailStyle`: draw each trial's thumbnails (in that
+        style) and send them with its record, under :data:`benchmarks.kept_views.KEPT_KEY` (``bench run
+        --keep-views``, the site's re-renders; the runner takes them out before writing the record)."""
         self.scenes = dict(scenes or {})
         """scene file -> its contents, read by the runner (so a remote worker needs no copy of the scene files)."""
         self._envs: dict[tuple, Any] = {}
@@ -137,7 +138,7 @@ class TrialWorker:
         if self.keep_views and "table" not in rec:
             from .kept_views import KEPT_KEY, kept_payload
 
-            out[KEPT_KEY] = kept_payload(out, ep)
+            out[KEPT_KEY] = kept_payload(out, ep, None if self.keep_views is True else self.keep_views)
         return out
 
     def _forget(self, env_key, method: Method) -> None:
@@ -167,7 +168,7 @@ def _exit_with_parent(poll_s: float = 1.0) -> None:
 
 
 def worker_main(conn, protocol: Protocol, digest: str, num_trials: int, threads: int | None,
-                scenes: dict[str, dict], keep_views: bool = False) -> None:
+                scenes: dict[str, dict], keep_views=False) -> None:
     """A worker process: trials in, records out, until told to stop or the parent goes away."""
     import signal
 

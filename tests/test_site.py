@@ -85,6 +85,20 @@ def test_site_holds_the_reports_figures_and_the_thumbnails(site):
             assert len(entry["views"]) == rec["views_taken"] == 4
 
 
+def test_two_worker_processes_draw_what_one_draws(site, tmp_path):
+    """Re-rendering in spawned worker processes (the runner's process backend) draws the same bytes as the module
+    site's in-process re-render."""
+    out = tmp_path / "two"
+    build_site([FIXTURE], SiteConfig(out=out, trials=[0], methods=list(DRAWN), plots=False, progress=False, workers=2))
+    one, two = (page_data(d / "index.html")["groups"][0]["renders"]["0"] for d in (site, out))
+    assert set(two) == set(DRAWN)
+    for m in DRAWN:
+        assert {k: two[m][k] for k in ("differences", "rerun", "cap", "host")} == {k: one[m][k] for k in ("differences", "rerun", "cap", "host")}
+        for a, b in zip(one[m]["views"], two[m]["views"], strict=True):
+            assert (site / a["rgb"]).read_bytes() == (out / b["rgb"]).read_bytes()
+            assert (site / a["depth"]).read_bytes() == (out / b["depth"]).read_bytes()
+
+
 def test_a_second_build_reuses_the_thumbnails(site, tmp_path):
     """Thumbnails already drawn for the same records are shown again and not redrawn (a build that re-runs nothing
     takes seconds); drawings of other records are not shown."""
@@ -153,7 +167,8 @@ def test_bad_input_gets_a_clear_message(tmp_path, capsys):
     assert rc == 2 and "quick.jsonl:1 is not a JSON record" in err
     for argv, msg in ((["--trials", "3-1"], "runs backwards"), (["--trials", "x"], "'x' is not a trial index"),
                       (["--thumbnails", "-1"], "thumbnails must be an integer >= 0"),
-                      (["--thumbnail-methods", "random+antipdal"], "are not methods of these records")):
+                      (["--thumbnail-methods", "random+antipdal"], "are not methods of these records"),
+                      (["--workers", "0"], "workers must be an integer >= 1")):
         rc, err = _cli(capsys, FIXTURE, "--html", tmp_path / "s", "--no-plots", *argv)
         assert rc == 2 and msg in err, err
     (tmp_path / "file").write_text("")
@@ -490,7 +505,7 @@ def test_views_kept_at_run_time_are_what_a_re_render_draws(site, kept, monkeypat
     # a build asked to re-render the trial shows the kept drawing and runs nothing (no trial worker is made)
     from benchmarks.site import thumbnails
 
-    def no_worker(group):
+    def no_worker(*_):
         raise AssertionError("a kept trial was re-run")
 
     monkeypatch.setattr(thumbnails, "_worker", no_worker)

@@ -41,11 +41,15 @@ class SiteConfig:
     style: ThumbnailStyle = field(default_factory=ThumbnailStyle)
     progress: bool = True
     """A tqdm bar on stderr while trials are re-rendered."""
+    workers: int = 1
+    """Processes that re-render trials (1: in this process; each worker builds its own env and policies)."""
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
         if isinstance(self.thumbnails, bool) or not isinstance(self.thumbnails, int) or self.thumbnails < 0:
             raise SiteError(f"thumbnails must be an integer >= 0 (trials to re-render), got {self.thumbnails!r}")
+        if isinstance(self.workers, bool) or not isinstance(self.workers, int) or self.workers < 1:
+            raise SiteError(f"workers must be an integer >= 1 (processes that re-render trials), got {self.workers!r}")
         if self.out.exists() and not self.out.is_dir():
             raise SiteError(f"--html {self.out}: exists and is not a folder; give a folder for the site")
 
@@ -86,7 +90,7 @@ def build_site(paths: Sequence[str | Path], config: SiteConfig) -> SiteResult:
         kept = import_kept(g, out)  # drawn at run time (bench run --keep-views): shown, never re-rendered
         if kept:
             data["notes"].append(f"{kept} of {len(g.records)} runs were drawn at run time (bench run --keep-views)")
-        renders, notes = render_group(g, chosen, out, config.style, config.progress, methods)
+        renders, notes = render_group(g, chosen, out, config.style, config.progress, methods, config.workers)
         data["renders"], data["notes"] = renders, data["notes"] + notes
         for n in notes:
             print(f"activegrasp bench report --html: {g.title}: {n}", file=sys.stderr)

@@ -118,12 +118,14 @@ def _stamp(record: dict) -> dict:
 
 
 def render_group(group: Group, trials: Sequence[int], out: Path, style: ThumbnailStyle | None = None,
-                 progress: bool = True, methods: Sequence[str] | None = None) -> tuple[dict, list[str]]:
+                 progress: bool = True, methods: Sequence[str] | None = None,
+                 workers: int = 1) -> tuple[dict, list[str]]:
     """Re-run ``trials`` of every method of ``group`` (or of ``methods``) and draw them under ``out/thumbs/<group>/``.
 
-    Returns (renders: trial -> method -> what the page shows, notes: why something was not drawn or differs).
-    Nothing here raises for a trial: a method that cannot be built here, or a protocol file that changed since the
-    run, becomes a note."""
+    The re-runs are a run with kept views (:mod:`benchmarks.kept_views`) through the runner's backends: in this
+    process (``workers`` 1) or in that many spawned worker processes. Returns (renders: trial -> method -> what the
+    page shows, notes: why something was not drawn or differs). Nothing here raises for a trial: a method that
+    cannot be built here, or a protocol file that changed since the run, becomes a note."""
     style = style or ThumbnailStyle()
     renders: dict[str, dict] = {}
     notes: list[str] = []
@@ -135,46 +137,58 @@ def render_group(group: Group, trials: Sequence[int], out: Path, style: Thumbnai
     todo = [(t, m) for t in trials for m in order if (m, t) in by_key and m not in renders.get(str(t), {})]
     if not todo:
         return renders, notes
-    worker, trial_list, why = _worker(group)
-    if worker is None:
+    setup, trial_list, why = _worker(group, style)
+    if setup is None:
         notes.append(f"no thumbnails drawn: {why}")
         return renders, notes
     from tqdm import tqdm
 
+    from ..backends import run_inline, run_processes
+    from ..host import record_bits_key
+    from ..kept_views import KEPT_KEY
     from ..methods import parse_method
     from ..records import package_version
-    from ..host import record_bits_key
 
-    here = (worker.context.host_facts or {}).get("bits_key")  # as the runner records it (1 torch thread)
+    here = (setup.context.host_facts or {}).get("bits_key")  # as the runner records it (1 torch thread)
     if group.version != package_version():
         notes.append(f"the records were made by version {group.version}, the thumbnails by {package_version()}: "
                      "the re-runs may differ from the records")
-    bad_methods: dict[str, str] = {}
+    units, bad_methods, names = [], {}, {}
+    for t, m in todo:
+        if m in bad_methods:
+            continue
+        try:
+            method = parse_method(m)
+        except (ValueError, FileNotFoundError) as e:
+            bad_methods[m] = str(e)
+            notes.append(f"{m}: no thumbnails (the method cannot be built here: {e})")
+            continue
+        if not 0 <= t < len(trial_list):
+            notes.append(f"trial {t} is not in the protocol file's {len(trial_list)} trials")
+            continue
+        units.append((method, trial_list[t]))
+        names[method.name, t] = m  # the record's own name (a parsed name may be spelt otherwise)
+    stream = run_inline(units, setup) if workers <= 1 else run_processes(units, setup, min(workers, len(units)))
     try:
-        for t, m in tqdm(todo, desc=f"thumbnails {group.protocol}", unit="trial", disable=not progress, file=sys.stderr):
-            rec = by_key[m, t]
-            if m in bad_methods:
-                continue
-            try:
-                method = parse_method(m)
-            except (ValueError, FileNotFoundError) as e:
-                bad_methods[m] = str(e)
-                notes.append(f"{m}: no thumbnails (the method cannot be built here: {e})")
-                continue
-            if not 0 <= t < len(trial_list):
-                notes.append(f"trial {t} is not in the protocol file's {len(trial_list)} trials")
-                continue
-            from policies.episode import Episode
-
-            ep = Episode()
-            rerun = worker.run(method, trial_list[t], episode=ep)
-            entry = write_entry(*draw_entry(rec, rerun, ep, style), root / str(t), out)
+        for rerun in tqdm(stream, total=len(units), desc=f"thumbnails {group.protocol}", unit="trial",
+                          disable=not progress, file=sys.stderr):
+            t = int(rerun["trial"])
+            m = names[rerun["method"], t]
+            rec, kept = by_key[m, t], rerun.pop(KEPT_KEY, None) or {}
+            if "entry" not in kept:  # the worker died, or could not draw
+                entry, images = {"views": [], "error": kept.get("error") or rerun.get("reason") or "no drawing"}, {}
+            else:
+                entry, images = kept["entry"], kept["images"]
+            entry.update(stamp=_stamp(rec), differences=compare(rec, rerun),
+                         rerun={k: rerun.get(k) for k in ("outcome", "reason", "p_success", "executed_index", "views")})
+            entry = write_entry(entry, images, root / str(t), out)
             key = record_bits_key(rec)
             entry["host"] = "unrecorded" if key is None else "same" if key == here else "other"
             (root / str(t) / f"{file_stem(m)}.json").write_text(json.dumps(entry))
             renders.setdefault(str(t), {})[m] = entry
     finally:
-        worker.close()
+        if hasattr(stream, "close"):
+            stream.close()
     return renders, notes
 
 
@@ -196,10 +210,13 @@ def cached_entries(root: Path, out: Path, by_key: dict) -> list[tuple[int, str, 
     return found
 
 
-def _worker(group: Group):
-    """(TrialWorker, its trials, None) for the group's protocol, or (None, None, why not)."""
+def _worker(group: Group, style: ThumbnailStyle):
+    """(the :class:`~benchmarks.backends.WorkerSetup` of the re-runs, the protocol's trials, None) for the group's
+    protocol, or (None, None, why not)."""
+    from ..backends import WorkerSetup
     from ..protocol import ProtocolError, load_protocol, protocol_hash, trial_list
-    from ..trial_worker import TrialWorker
+    from ..records import RunContext, package_version
+    from ..runner import host_facts_for
 
     try:
         proto = load_protocol(group.protocol)
@@ -210,7 +227,8 @@ def _worker(group: Group):
     if group.protocol_hash is not None and digest != group.protocol_hash:
         return None, None, (f"the protocol file {proto.source} now has hash {digest}, the records {group.protocol_hash}: "
                             "its trials changed since the run, so re-running them would show other episodes")
-    return TrialWorker(proto, digest, len(trials), threads=1), trials, None
+    context = RunContext(proto.name, digest, len(trials), package_version(), proto.renderer, host_facts_for(1))
+    return WorkerSetup(proto, digest, len(trials), 1, {}, context, keep_views=style), trials, None
 
 
 def draw_entry(rec: dict, rerun: dict, ep, style: ThumbnailStyle) -> tuple[dict, dict[str, bytes]]:
