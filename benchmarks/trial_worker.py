@@ -107,6 +107,7 @@ class TrialWorker:
             t = time.perf_counter()
             env_key, env = self._env(method)
             selector, policy = self._policies(method)
+            rec["grasp_model_sha256"] = getattr(policy, "checkpoint_sha256", None)
             setup_s = time.perf_counter() - t
             stage = "episode"
             scene = self.scenes.get(trial.scene_file, trial.scene_file)

@@ -579,13 +579,18 @@ def test_ebm_method_records_the_probability_of_the_executed_grasp(tmp_path):
 
     if not (MODELS_DIR / "ebm.pt").is_file():
         pytest.skip(f"no shipped grasp model at {MODELS_DIR / 'ebm.pt'}")
-    s = run("quick", ["random+ebm"], tmp_path, workers=0, progress=False, limit=1)
-    r = s.records[0]
+    import hashlib
+
+    s = run("quick", ["random+ebm", "random+antipodal"], tmp_path, workers=0, progress=False, limit=2)
+    r, anti = (next(x for x in s.records if x["method"] == m) for m in ("random+ebm", "random+antipodal"))
     assert r["outcome"] in OUTCOMES, r.get("traceback")
     if r["executed_index"] >= 0:
         assert 0.0 <= r["p_success"] <= 1.0
     else:
         assert r["p_success"] is None
+    # which file made the record, whatever the registry called it; nothing for a policy without a model file
+    assert r["grasp_model_sha256"] == hashlib.sha256((MODELS_DIR / "ebm.pt").read_bytes()).hexdigest()
+    assert anti["grasp_model_sha256"] is None
 
 
 # ------------------------------------------------------------------------------------------- the report, by hand

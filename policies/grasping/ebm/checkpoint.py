@@ -5,6 +5,7 @@ names the file and says what was expected.
 """
 from __future__ import annotations
 
+import hashlib
 import os
 import pickle
 import zipfile
@@ -15,6 +16,15 @@ import torch
 from activegrasp_env.files import atomic_path
 
 FORMAT = "activegrasp-ebm-1"
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (a checkpoint's identity in run metadata and benchmark records)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, network_config: dict, step: int, **extra) -> None:

@@ -23,7 +23,7 @@ from ..centring import CentringConfig, centre_grasps, demoted, nearby_points
 from ..contact import ContactCheckConfig, observed_surface, over_cone
 from ..robust import RobustConfig, robust_scores
 from . import se3
-from .checkpoint import read_checkpoint
+from .checkpoint import file_sha256, read_checkpoint
 from .model import GraspEnergyModel
 from .network import NetworkConfig
 from .sampler import SamplerConfig, initial_grasps, langevin
@@ -97,6 +97,9 @@ class EBMGraspPolicy(GraspPolicy):
         (:mod:`policies.grasping.robust`; ``True`` for its defaults; grasp policy ``ebm-v2-robust``). The p_S of
         every grasp stays the model's."""
         model = checkpoint if isinstance(checkpoint, GraspEnergyModel) else load_model(checkpoint)
+        self.checkpoint_sha256 = None if isinstance(checkpoint, GraspEnergyModel) else file_sha256(checkpoint)
+        """SHA-256 of the checkpoint file the model was read from (None for a model passed in): which file made a
+        benchmark record (``grasp_model_sha256``), whatever name the registry gave it."""
         if energy_temperature is not None:
             t = energy_temperature
             if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:

@@ -148,14 +148,12 @@ def init_network(init: str | os.PathLike) -> NetworkConfig:
 
 def init_record(init: str | os.PathLike) -> dict:
     """What a run started from ``init`` records of it: file, SHA-256, its steps and training wall time."""
-    import hashlib
-
-    from .checkpoint import read_checkpoint
+    from .checkpoint import file_sha256, read_checkpoint
 
     state = read_checkpoint(init)
     meta = state.get("meta") if isinstance(state.get("meta"), dict) else {}
     wall = state.get("train_wall_s", meta.get("train_wall_s"))
-    return {"path": str(init), "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(), "step": int(state["step"]),
+    return {"path": str(init), "sha256": file_sha256(init), "step": int(state["step"]),
             "train_wall_s": float(wall) if isinstance(wall, (int, float)) else None,
             "data": meta.get("data"), "init": meta.get("init")}
 
