@@ -3,8 +3,8 @@ headless Chromium.
 
 ``tests/fixtures/site/quick.jsonl`` holds real records of the ``quick`` protocol (3 methods x 4 procedural
 trials, from ``bench run``; its README says how they were made). The module's site re-runs trial 0 of two of
-them for thumbnails (the real trial worker, a few seconds). The browser tests need Debian's ``chromium``
-(``.ci/run`` installs it): without it they skip here and fail in CI.
+them for thumbnails (the real trial worker, in two worker processes; a few seconds). The browser tests need
+Debian's ``chromium`` (``.ci/run`` installs it): without it they skip here and fail in CI.
 """
 from __future__ import annotations
 
@@ -45,7 +45,8 @@ def page_data(index: Path) -> dict:
 @pytest.fixture(scope="module")
 def site(tmp_path_factory):
     out = tmp_path_factory.mktemp("site")
-    rc = report.main([str(FIXTURE), "--html", str(out), "--trials", "0", "--thumbnail-methods", *DRAWN, "--no-progress"])
+    rc = report.main([str(FIXTURE), "--html", str(out), "--trials", "0", "--thumbnail-methods", *DRAWN, "--no-progress",
+                      "--workers", "2"])  # two spawned worker processes (the runner's backend), one trial each
     assert rc == 0
     return out
 
@@ -83,20 +84,6 @@ def test_site_holds_the_reports_figures_and_the_thumbnails(site):
             assert entry["differences"] == [], entry["differences"]
             assert entry["rerun"]["outcome"] == rec["outcome"] and cap["chosen"] == rec["views"]
             assert len(entry["views"]) == rec["views_taken"] == 4
-
-
-def test_two_worker_processes_draw_what_one_draws(site, tmp_path):
-    """Re-rendering in spawned worker processes (the runner's process backend) draws the same bytes as the module
-    site's in-process re-render."""
-    out = tmp_path / "two"
-    build_site([FIXTURE], SiteConfig(out=out, trials=[0], methods=list(DRAWN), plots=False, progress=False, workers=2))
-    one, two = (page_data(d / "index.html")["groups"][0]["renders"]["0"] for d in (site, out))
-    assert set(two) == set(DRAWN)
-    for m in DRAWN:
-        assert {k: two[m][k] for k in ("differences", "rerun", "cap", "host")} == {k: one[m][k] for k in ("differences", "rerun", "cap", "host")}
-        for a, b in zip(one[m]["views"], two[m]["views"], strict=True):
-            assert (site / a["rgb"]).read_bytes() == (out / b["rgb"]).read_bytes()
-            assert (site / a["depth"]).read_bytes() == (out / b["depth"]).read_bytes()
 
 
 def test_a_second_build_reuses_the_thumbnails(site, tmp_path):
@@ -484,8 +471,8 @@ def kept(tmp_path_factory):
 
 
 def test_views_kept_at_run_time_are_what_a_re_render_draws(site, kept, monkeypatch):
-    """The worker's drawing of the trial it ran is the re-render's, byte for byte (same host, same episode), its
-    record is the re-run's, and the record file holds nothing of the drawing."""
+    """The worker's drawing of the trial it ran (in this process) is the re-render's (in a spawned worker), byte for
+    byte (same host, same episode), its record is the re-run's, and the record file holds nothing of the drawing."""
     res, out = kept
     (rec,) = read_jsonl(res / "quick.jsonl")
     assert not any(k.startswith("_") for k in rec)  # the drawing went to quick.views/, not into the record
