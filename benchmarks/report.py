@@ -218,12 +218,14 @@ def leaderboard_markdown(records: Sequence[dict], source: dict[str, str]) -> str
 
 # ---------------------------------------------------------------------------------------------------------- CLI
 def sittings(paths: Sequence[str | Path], protocol: str) -> list[dict]:
-    """The ``<protocol>.runs.jsonl`` lines (one per ``bench run`` sitting) next to the given results."""
-    out = []
+    """The ``<protocol>.runs.jsonl`` lines (one per ``bench run`` sitting) next to the given results; each log once,
+    however many of the given paths lie beside it (two results files of one folder share it)."""
+    out, seen = [], set()
     for p in paths:
         p = Path(p)
         f = (p if p.is_dir() else p.parent) / f"{protocol}.runs.jsonl"
-        if f.is_file():
+        if f.is_file() and f.resolve() not in seen:
+            seen.add(f.resolve())
             out += [r for r in read_jsonl(f) if r.get("ran")]
     return out
 

@@ -72,3 +72,16 @@ def test_a_killed_sitting_is_recovered_from_its_heartbeat(tmp_path):
     SittingLog(tmp_path / "quick.jsonl", "quick").recover()  # the next sitting logs it as interrupted
     assert read_sittings(tmp_path / "quick.jsonl") == [{"ran": 3, "interrupted": True, "recovered": True}]
     assert not log.heartbeat.exists()
+
+
+def test_the_report_reads_a_sitting_log_once_whatever_paths_share_it(tmp_path):
+    """`bench report a/paper100.jsonl a/paper400.jsonl`: both lie beside a/paper400.runs.jsonl; its sittings are
+    listed once (they were listed twice)."""
+    from benchmarks.report import sittings
+
+    for name in ("paper100.jsonl", "paper400.jsonl"):
+        (tmp_path / name).write_text("")
+    (tmp_path / "paper400.runs.jsonl").write_text('{"ran": 2}\n{"ran": 0}\n{"ran": 5}\n')
+    paths = [tmp_path / "paper100.jsonl", tmp_path / "paper400.jsonl", tmp_path]
+    assert sittings(paths, "paper400") == [{"ran": 2}, {"ran": 5}]
+    assert sittings(paths, "paper100") == []
