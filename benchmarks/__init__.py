@@ -20,9 +20,10 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``report``                tables, CSV and the leaderboard of results; ``bench report`` (``--html``: the website)
 ``plots``                 the report's PNG plots: SR with intervals, reliability diagrams, time per stage
 ``site/data``             the results website: records -> the page's data, grouped by protocol version
-``site/thumbnails``       the website's thumbnails: recorded trials re-run, their views, caps and grasps drawn
+``site/thumbnails``       the website's thumbnails: recorded trials re-run (a kept-views run) and their drawings kept
 ``site/page``             the website's folder: ``index.html`` (style, script, data inline), plots, thumbnails
 ``kept_views``            ``bench run --keep-views``: each trial drawn by its worker, saved beside the results
+``trial_drawing``         a trial drawn for the website: view thumbnails, the grasp sketch, the candidate cap
 ``replay``                ``activegrasp replay``: a video of one trial through its views and its grasp
 ``view_stats``            which views each method chose, from the records
 ``view_table``            the view-outcome table: K views x R grasp seeds per trial, from snapshots

@@ -36,7 +36,7 @@ class WorkerSetup:
     context: RunContext
     """The shared record fields, for the records of crashed workers."""
     keep_views: Any = False
-    """True or a :class:`~benchmarks.site.thumbnails.ThumbnailStyle`: workers draw each trial's thumbnails and send
+    """True or a :class:`~benchmarks.trial_drawing.ThumbnailStyle`: workers draw each trial's thumbnails and send
     them with its record (:mod:`benchmarks.kept_views`)."""
 
     def args(self) -> tuple:

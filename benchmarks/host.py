@@ -128,3 +128,17 @@ def describe(facts: dict[str, Any] | None) -> str:
     return (f"{facts.get('cpu_model')} ({facts.get('cpu_vendor')}, {widest}, ATen {facts.get('aten_capability')}, "
             f"numba {facts.get('numba_cpu')}, {facts.get('blas')}, torch {v.get('torch')}, pybullet {v.get('pybullet')}, "
             f"{n} thread{'s' if n != 1 else ''}{extra}) [{facts.get('bits_key') or bits_key(facts)}]")
+
+
+def host_facts_for(threads: int | None) -> dict:
+    """This host's facts as a worker with ``threads`` torch threads will record them (the parent may run with
+    another thread count)."""
+    import torch
+
+    old = torch.get_num_threads()
+    if threads:
+        torch.set_num_threads(int(threads))
+    try:
+        return host_facts()
+    finally:
+        torch.set_num_threads(old)

@@ -1,7 +1,7 @@
 """Views kept at run time (``activegrasp bench run --keep-views``): every trial's thumbnails, drawn by the worker
 from the episode it just ran, so the results website shows every trial of every method without re-running any.
 
-The worker draws what the site's re-renders draw (:func:`benchmarks.site.thumbnails.draw_entry`: the colour and
+The worker draws what the site's re-renders draw (:func:`benchmarks.trial_drawing.draw_entry`: the colour and
 depth of each view with the target outlined, the executed grasp in the last view, the candidate cap with the
 selector's scores) and sends it with the record under :data:`KEPT_KEY`; the runner, the only writer, takes it out
 of the record and saves it beside the results file, ``<protocol>.views/<trial>/<method>.json`` with its JPEGs,
@@ -32,7 +32,7 @@ def kept_payload(record: dict, episode, style=None) -> dict:
     """The drawing of a trial just run (``record`` and the :class:`~policies.episode.Episode` it came from):
     ``{"entry": page entry, "images": {file name: JPEG bytes}}``; a drawing that fails says why under ``error``
     (the record is never lost to it)."""
-    from .site.thumbnails import ThumbnailStyle, draw_entry
+    from .trial_drawing import ThumbnailStyle, draw_entry
 
     try:
         entry, images = draw_entry(record, record, episode, style or ThumbnailStyle())
@@ -45,7 +45,7 @@ def kept_payload(record: dict, episode, style=None) -> dict:
 def save_kept(results_file: str | os.PathLike, record: dict, payload: dict) -> Path | None:
     """Write a worker's drawing of ``record`` beside ``results_file``; returns the entry's path (None: the worker
     could not draw it). The JSON is written last, and by rename, so an entry on disk has all its images."""
-    from .site.thumbnails import file_stem
+    from .trial_drawing import file_stem
 
     if "entry" not in payload:
         return None
@@ -64,7 +64,7 @@ def import_kept(group, out: Path) -> int:
     """Copy the kept drawings of ``group``'s records (from beside each of its results files) into the site folder
     ``out`` as the page's entries, ``thumbs/<group>/<trial>/``; returns how many. A drawing whose stamp does not
     match its record (the trial was run again since) or whose images are missing is left out."""
-    from .site.thumbnails import _stamp, file_stem, write_entry
+    from .trial_drawing import file_stem, stamp, write_entry
 
     by_key = {(r["method"], int(r["trial"])): r for r in group.records}
     root = out / "thumbs" / group.key
@@ -81,7 +81,7 @@ def import_kept(group, out: Path) -> int:
                 entry = json.loads(src.read_text())
             except ValueError:
                 continue
-            if entry.get("stamp") != _stamp(rec):
+            if entry.get("stamp") != stamp(rec):
                 continue
             names = [v[k] for v in entry.get("views", []) for k in ("rgb", "depth")]
             if not all((src.parent / name).is_file() for name in names):

@@ -68,7 +68,7 @@ class ReplayResult:
     recorded: dict | None
     """The results file's record of the trial (None when there is none)."""
     differences: list[str] = field(default_factory=list)
-    """What differs between the two (:func:`benchmarks.site.thumbnails.compare`)."""
+    """What differs between the two (:func:`benchmarks.trial_drawing.compare`)."""
 
 
 def find_record(results: str | Path, protocol: str, method: str, trial: int) -> dict | None:
@@ -125,7 +125,7 @@ class _Recorder:
     def grab(self, phase: str | None = None, view=None, grasp=None, K=None, lines: tuple[str, ...] = ()) -> np.ndarray:
         from activegrasp_env.thirdperson import render_third_person
 
-        from .site.thumbnails import ThumbnailStyle, draw_grasp
+        from .trial_drawing import ThumbnailStyle, draw_grasp
         from .view_sheet import SheetStyle, _font, _tiles
 
         c = self.config
@@ -163,7 +163,7 @@ def replay(protocol: str, method: str, trial: int, out: str | Path, results: str
     from .methods import MethodError, parse_method
     from .protocol import ProtocolError, load_protocol, protocol_hash, trial_list
     from .site.data import SiteError
-    from .site.thumbnails import compare
+    from .trial_drawing import compare
     from .trial_worker import TrialWorker
 
     config = config or ReplayConfig()

@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Iterable
 
 from .backends import BACKENDS, WorkerSetup, import_ray, run_inline, run_processes, run_ray
-from .host import describe, host_facts, record_bits_key
+from .host import describe, host_facts_for, record_bits_key
 from .kept_views import KEPT_KEY, save_kept
 from .methods import parse_methods
 from .protocol import Protocol, ProtocolError, load_protocol, protocol_hash, trial_hashes, trial_list
@@ -235,20 +235,6 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             sitting.log(sitting_entry(proto.name, method_names, ran, skipped, wall, n_used, backend, threads, reused,
                                    interrupted=not finished, host=here))
     return RunSummary(path, read_jsonl(path), ran, skipped, wall, n_used, backend, reused)
-
-
-def host_facts_for(threads: int | None) -> dict:
-    """This host's facts as a worker with ``threads`` torch threads will record them (the parent may run with
-    another thread count)."""
-    import torch
-
-    old = torch.get_num_threads()
-    if threads:
-        torch.set_num_threads(int(threads))
-    try:
-        return host_facts()
-    finally:
-        torch.set_num_threads(old)
 
 
 def _warn_other_hosts(path: Path, records: Iterable[dict], here: dict) -> None:

@@ -30,7 +30,7 @@ class TrialWorker:
                  scenes: dict[str, dict] | None = None, keep_views=False):
         self.protocol = protocol
         self.keep_views = keep_views
-        """True or a :class:`~benchmarks.site.thumbnails.ThumbnailStyle`: draw each trial's thumbnails (in that
+        """True or a :class:`~benchmarks.trial_drawing.ThumbnailStyle`: draw each trial's thumbnails (in that
         style) and send them with its record, under :data:`benchmarks.kept_views.KEPT_KEY` (``bench run
         --keep-views``, the site's re-renders; the runner takes them out before writing the record)."""
         self.scenes = dict(scenes or {})

@@ -25,7 +25,8 @@ from benchmarks.protocol import (ProtocolError, choose_targets, load_protocol, p
                                  trial_list, trial_seed)
 from benchmarks.host import bits_key, record_bits_key
 from benchmarks.records import WALL_KEYS, ResultsFile, ResultsLocked, jsonable
-from benchmarks.runner import RunError, host_facts_for, run
+from benchmarks.host import host_facts_for
+from benchmarks.runner import RunError, run
 from policies.grasping.base import GraspPolicy
 from policies.views.random import RandomViewSelector
 
@@ -87,11 +88,10 @@ def _strip(records):
 
 
 # --------------------------------------------------------------------------------------------------------- protocols
-def test_least_visible_targets_rule(tmp_path):
+def test_least_visible_targets_rule():
     """rule = "least-visible": graspable-size objects under the visibility cut, least visible first, from the
     committed figures; the older protocols keep their hashes (the rule's fields are not in their settings)."""
     from benchmarks.protocol import least_visible_targets
-    from benchmarks.target_visibility import load_visibility
     from activegrasp_env.scene import Scene
 
     scene = Scene.load(ROOT / "assets/scenes/procedural/0000.json")
@@ -103,17 +103,24 @@ def test_least_visible_targets_rule(tmp_path):
     assert least_visible_targets(scene, fr, 10, 0.85, 0.075, lambda name: (0.2, 0.2, 0.2)) == []  # none graspable
     with pytest.raises(ProtocolError, match="remeasure"):
         least_visible_targets(scene, fr[:3], 10, 0.85, 0.075, small)
+    assert "target_rule" not in load_protocol("paper100").to_dict()
+    with pytest.raises(ProtocolError, match="targets.rule must be one of"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"rule": "hidden"}})
+    with pytest.raises(ProtocolError, match="belongs to rule"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"max_visible_fraction": 0.5}})
+
+
+def test_occluded_protocol_targets(ycb_dir, tmp_path):
+    """The occluded protocol's trials (their graspable sizes come from the YCB meshes) are its 51 least-visible
+    targets x 4; a scene folder without the visibility figures is an error that says how to make them."""
+    from benchmarks.target_visibility import load_visibility
+
     proto = load_protocol("occluded")
     trials = trial_list(proto)
     vis = load_visibility(ROOT / "assets/scenes/ycb")
     assert len(trials) == 4 * len({(t.scene, t.target) for t in trials}) == 204
     assert all(vis[t.scene][t.target] < 0.85 for t in trials)
-    assert "target_rule" not in load_protocol("paper100").to_dict()
     assert protocol_hash(load_protocol("paper100"), trial_list(load_protocol("paper100"))) == "f38b0e527ee85e88"
-    with pytest.raises(ProtocolError, match="targets.rule must be one of"):
-        parse_protocol({"protocol": {"name": "x"}, "targets": {"rule": "hidden"}})
-    with pytest.raises(ProtocolError, match="belongs to rule"):
-        parse_protocol({"protocol": {"name": "x"}, "targets": {"max_visible_fraction": 0.5}})
     # a scene folder without the figures: the error says how to make them
     text = (ROOT / "benchmarks/protocols/occluded.toml").read_text().replace('dir = "assets/scenes/ycb"', f'dir = "{tmp_path}"')
     import shutil

@@ -26,7 +26,7 @@ from benchmarks.site import SiteConfig, SiteError, build_site
 from benchmarks.site.data import disagree, group_data, load_groups, parse_trials
 from benchmarks.site.page import DATA_ID
 from activegrasp_env.geometry import grasp_sketch_points as grasp_points
-from benchmarks.site.thumbnails import file_stem, project
+from benchmarks.trial_drawing import file_stem, project
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "site" / "quick.jsonl"

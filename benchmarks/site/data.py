@@ -18,6 +18,7 @@ from .. import records as records_io
 from .. import summaries
 from ..host import describe, record_bits_key
 from ..stats import ALPHA, POWER
+from ..trial_drawing import slug
 
 
 class SiteError(ValueError):
@@ -42,15 +43,11 @@ class Group:
     @property
     def key(self) -> str:
         """A file-name-safe identifier: ``<protocol>-<hash>-<version>``."""
-        return _slug(f"{self.protocol}-{self.protocol_hash}-{self.version}")
+        return slug(f"{self.protocol}-{self.protocol_hash}-{self.version}")
 
     @property
     def title(self) -> str:
         return f"{self.protocol} (protocol hash {self.protocol_hash}, version {self.version})"
-
-
-def _slug(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("_") or "_"
 
 
 def load_groups(paths: Sequence[str | Path]) -> tuple[list[Group], list[str]]:

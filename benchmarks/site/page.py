@@ -11,8 +11,9 @@ from typing import Sequence
 
 from ..kept_views import import_kept
 from ..plots import plot_all
+from ..trial_drawing import ThumbnailStyle
 from .data import SiteError, group_data, load_groups, trials_to_render
-from .thumbnails import ThumbnailStyle, render_group
+from .thumbnails import render_group
 
 STATIC = Path(__file__).resolve().parent / "static"
 """The page's template, style sheet and script (shipped as package data)."""
