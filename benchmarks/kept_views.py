@@ -9,7 +9,7 @@ before it appends the record. The records themselves are unchanged: a run with `
 records as one without. ``bench report --html`` shows a kept drawing for the record it was drawn with (the same
 stamp: method, trial, seed, outcome, views, protocol hash) and re-renders nothing for it.
 
-Size: about 50 kB per (trial, method) at the default style (4 views; measured figures in docs/benchmark.md).
+Size: about 30 kB per (trial, method) on paper100 at the default style (4 views; measured in docs/benchmark.md).
 """
 from __future__ import annotations
 

@@ -326,7 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--keep-views", action="store_true",
                     help="draw every trial's views (colour and depth, target outlined, the executed grasp, the "
                          "candidate cap with the selector's scores) into OUT/<protocol>.views/ for `bench report "
-                         "--html`, which then shows every trial without re-running it (about 50 kB per trial and "
+                         "--html`, which then shows every trial without re-running it (about 30 kB per trial and "
                          "method; the records are the same)")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--no-table", action="store_true", help="do not print the table at the end")
