@@ -17,7 +17,9 @@ alias              meaning
 (:mod:`benchmarks.view_table`, ``activegrasp bench table``), K candidates and R grasp seeds per trial.
 
 A method given without a grasp policy (``activegrasp``) uses the benchmark's default grasp policy,
-:data:`DEFAULT_GRASP_POLICY` (``ebm-centred``), and is recorded by its full name (``activegrasp+ebm-centred``).
+:data:`DEFAULT_GRASP_POLICY` (``ebm-v2-centred``), and is recorded by its full name (``activegrasp+ebm-v2-centred``).
+A grasp policy's name never changes what it runs: the default moved from ``ebm-centred`` (grasp model v1) to
+``ebm-v2-centred`` in 0.3, and records of ``...+ebm-centred`` still run v1.
 
 The paper's methods, with that grasp policy: ``random``, ``random10``, ``fisherrf``, ``breyer``, ``activegrasp``
 and ``activegrasp-eq9`` (the printed Eq. 9) (:data:`PAPER_METHODS`).
@@ -31,10 +33,11 @@ from activegrasp_env.naming import did_you_mean
 
 SELECTOR_ALIASES: dict[str, tuple[str, int]] = {"random10": ("random", 8)}
 """alias -> (selector name, views added to the protocol's view budget)."""
-DEFAULT_GRASP_POLICY = "ebm-centred"
-"""The grasp policy of a method given as a selector alone (the calibrated model with centring, docs/ebm.md)."""
-PAPER_METHODS = ("random+ebm-centred", "random10+ebm-centred", "fisherrf+ebm-centred", "breyer+ebm-centred",
-                 "activegrasp+ebm-centred", "activegrasp-eq9+ebm-centred")
+DEFAULT_GRASP_POLICY = "ebm-v2-centred"
+"""The grasp policy of a method given as a selector alone: grasp model v2 with centring (docs/ebm.md; it beats v1's
+``ebm-centred`` on all 400 ``paper400`` trials, experiments/ebm_v2/results.md). ``ebm-centred`` until 0.3."""
+PAPER_METHODS = tuple(f"{s}+{DEFAULT_GRASP_POLICY}" for s in ("random", "random10", "fisherrf", "breyer", "activegrasp",
+                                                              "activegrasp-eq9"))
 
 
 class MethodError(ValueError):

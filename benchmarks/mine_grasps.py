@@ -15,6 +15,8 @@ import argparse
 import functools
 import sys
 
+from .methods import DEFAULT_GRASP_POLICY
+
 
 def make_propose(policy: str, checkpoint: str | None, max_grasps: int):
     """The ``propose(views, seed) -> (rows, p_success)`` of a grasp policy built by name (in each worker)."""
@@ -32,7 +34,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="activegrasp data mine", description=__doc__.splitlines()[0])
     ap.add_argument("--data", required=True, help="the dataset to mine (activegrasp data generate, or an earlier round)")
     ap.add_argument("--out", required=True, help="the new dataset (created; reused to resume)")
-    ap.add_argument("--policy", default="ebm-centred", help="grasp policy name or import path (default ebm-centred)")
+    ap.add_argument("--policy", default=DEFAULT_GRASP_POLICY,
+                    help=f"grasp policy name or import path (default: the benchmark's, {DEFAULT_GRASP_POLICY})")
     ap.add_argument("--checkpoint", default=None, help="model file for the policy (default: the name's own)")
     ap.add_argument("--per-scene", type=int, default=8, help="the policy's first N ranked grasps labelled per scene")
     ap.add_argument("--seed", type=int, default=0, help="seeds the policy per scene")

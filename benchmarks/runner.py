@@ -31,7 +31,7 @@ from typing import Iterable
 from .backends import BACKENDS, WorkerSetup, import_ray, run_inline, run_processes, run_ray
 from .host import describe, host_facts_for, record_bits_key
 from .kept_views import KEPT_KEY, save_kept
-from .methods import parse_methods
+from .methods import DEFAULT_GRASP_POLICY, parse_methods
 from .protocol import Protocol, ProtocolError, load_protocol, protocol_hash, trial_hashes, trial_list
 from .records import (RecordsError, ResultsFile, ResultsLocked, RunContext, SittingLog, latest_records,
                       package_version, read_jsonl, results_files, sitting_entry)
@@ -112,7 +112,8 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
     threads per worker (1 by default: the same arithmetic whatever the number of workers). ``retry_errors``
     runs again the trials recorded as errors (the new record supersedes the old). ``limit`` caps the trials run
     in this sitting. ``reuse``: other results files or folders; a missing (method, trial) whose trial another
-    protocol shares (same env settings, scene file, target and seed: :func:`~benchmarks.protocol.trial_hashes`)
+    protocol shares (same env settings, scene file, target and seed: :func:`~benchmarks.protocol.trial_hashes`),
+    or the same protocol's trial in another folder (a study's rows promoted into the leaderboard's folder),
     and which was recorded there by this package version is copied from there instead of run, marked
     ``reused_from`` (runs are deterministic on one host, so running it again there would give the same record up
     to wall times). Only records of a bit-compatible host (same :func:`benchmarks.host.bits_key`) are copied;
@@ -172,7 +173,7 @@ def run(protocol: str | os.PathLike | Protocol, methods: list[str], out: str | o
             left = []
             for m, t in units:
                 src = donors.get((m.name, fingerprints[t.index]))
-                if src is None or src.get("protocol_hash") == digest:
+                if src is None:
                     left.append((m, t))
                     continue
                 rec = {**src, "protocol": proto.name, "protocol_hash": digest, "protocol_trials": len(trials),
@@ -305,7 +306,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--protocol", required=True, help="a shipped protocol (quick, paper100, paper400) or a .toml path")
     ap.add_argument("--methods", nargs="+", required=True,
                     help="selector+grasp, e.g. random+antipodal fisherrf+ebm random10+ebm my_pkg.mod:Sel+ebm; a selector "
-                         "alone (activegrasp) takes the default grasp policy, ebm-centred")
+                         f"alone (activegrasp) takes the default grasp policy, {DEFAULT_GRASP_POLICY}")
     ap.add_argument("--out", default="results", help="results folder (default: results/)")
     ap.add_argument("--workers", type=_count(0, "--workers"), default=None,
                     help="worker processes (default 1; 0: in this process) or Ray actors (default: the cluster's CPUs)")
@@ -317,10 +318,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--limit", type=_count(0, "--limit"), default=None,
                     help="run at most this many trials in this sitting (0: only copy --reuse records)")
     ap.add_argument("--reuse", nargs="+", default=None, metavar="RESULTS",
-                    help="results files or folders of other protocols: trials they share with this one (same env "
-                         "settings, scene, target and seed), recorded by this package version, are copied instead of "
-                         "run, e.g. --reuse results/paper100 for paper400's first repetition; only records made on a "
-                         "bit-compatible host are copied")
+                    help="other results files or folders: trials they share with this one (same env settings, "
+                         "scene, target and seed), recorded by this package version, are copied instead of run, e.g. "
+                         "--reuse results/paper100 for paper400's first repetition, or a study's folder of the same "
+                         "protocol to bring its rows into this one; only records made on a bit-compatible host are "
+                         "copied")
     ap.add_argument("--reuse-across-hosts", action="store_true",
                     help="with --reuse: copy records made on other hosts too (they keep their host facts)")
     ap.add_argument("--keep-views", action="store_true",

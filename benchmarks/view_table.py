@@ -1,7 +1,7 @@
 """The view-outcome table of a protocol: for every trial, what one extra view at each of K candidates, and no
 extra view, does to the grasp over R grasp seeds.
 
-    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-centred
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-v2-centred
     activegrasp bench table --protocol paper100 --candidates 16 --seeds 6 --grasp ebm --out results/tables
 
 (the command line: :mod:`benchmarks.view_table_cli`)
@@ -153,12 +153,21 @@ class LoadedTable:
     records: list[dict]
 
 
+def _table_records(path: str | Path) -> list[dict]:
+    from .records import latest_records, read_results
+
+    return [r for r in latest_records(read_results(path)).values() if str(r.get("selector", "")).startswith(TABLE_PREFIX)]
+
+
+def table_methods(path: str | Path) -> list[str]:
+    """The tables a results file or folder holds, by method (``table:KxR+<grasp policy>``), sorted."""
+    return sorted({r["method"] for r in _table_records(path)})
+
+
 def load_table(path: str | Path, method: str | None = None) -> LoadedTable:
     """Read a table from a results file or folder (``bench table``'s ``--out``); error records are left out.
     ``method``: which table, when the file holds several (e.g. ``table:8x4+ebm-centred``)."""
-    from .records import latest_records, read_results
-
-    recs = [r for r in latest_records(read_results(path)).values() if str(r.get("selector", "")).startswith(TABLE_PREFIX)]
+    recs = _table_records(path)
     names = sorted({r["method"] for r in recs})
     if not names:
         raise ValueError(f"{path}: no view-table records (method 'table:KxR+<grasp policy>'); make them with "

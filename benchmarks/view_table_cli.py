@@ -1,6 +1,6 @@
 """``activegrasp bench table``: build (or resume) a protocol's view-outcome table and print its figures.
 
-    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-centred
+    activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-v2-centred
     activegrasp bench table --protocol oneview --out results/tables --summary --score random fisherrf
     activegrasp bench table --protocol oneview --out results/tables --summary --doc     # into docs/results.md
 
@@ -30,7 +30,9 @@ def main(argv: list[str] | None = None) -> int:
                          f"(default {view_table.DEFAULT_CANDIDATES})")
     ap.add_argument("--seeds", type=_count(2, "--seeds"), default=view_table.DEFAULT_SEEDS,
                     help=f"R grasp seeds per candidate and without a view (default {view_table.DEFAULT_SEEDS}; >= 2)")
-    ap.add_argument("--grasp", default=DEFAULT_GRASP_POLICY, help=f"grasp policy (default {DEFAULT_GRASP_POLICY})")
+    ap.add_argument("--grasp", default=None,
+                    help=f"grasp policy (default {DEFAULT_GRASP_POLICY}; with --summary, the grasp policy of the one "
+                         "KxR table in --out)")
     ap.add_argument("--out", default="results/tables", help="results folder (default: results/tables/)")
     ap.add_argument("--workers", type=_count(0, "--workers"), default=1, help="worker processes (default 1)")
     ap.add_argument("--threads", type=_count(1, "--threads"), default=1, help="torch threads per worker (default 1)")
@@ -48,13 +50,20 @@ def main(argv: list[str] | None = None) -> int:
     a = ap.parse_args(argv)
     try:
         spec = view_table.TableSpec(a.candidates, a.seeds)
-        method = f"{spec.selector}+{a.grasp}"
+        method = f"{spec.selector}+{a.grasp or DEFAULT_GRASP_POLICY}"
+        path = Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl"
+        if a.summary and a.grasp is None and path.exists():
+            # a table made with another grasp policy (e.g. before the default moved to v2) is found by its shape
+            same_shape = [m for m in view_table.table_methods(path) if m.startswith(f"{spec.selector}+")]
+            if len(same_shape) > 1:
+                raise ValueError(f"{path} holds {spec.selector} tables of several grasp policies {same_shape}: "
+                                 "name one with --grasp")
+            method = same_shape[0] if same_shape else method
         if not a.summary:
             s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
                     retry_errors=a.retry_errors, limit=a.limit)
             print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
                   f"{s.skipped} were already done")
-        path = Path(a.out) / f"{load_protocol(a.protocol).name}.jsonl"
         table = view_table.load_table(path, method)
         print(view_table.summary_markdown(table))
         cpath = view_table_scores.choices_path(path)

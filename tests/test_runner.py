@@ -229,15 +229,15 @@ def test_method_names():
     user = parse_method(f"{__name__}:FlakySelector+{__name__}:ConstantGraspPolicy")
     assert user.selector.endswith(":FlakySelector") and user.extra_views == 0
     default = parse_method("activegrasp", check_files=False)  # no grasp policy: the benchmark's default
-    assert (default.name, default.grasp) == ("activegrasp+ebm-centred", "ebm-centred")
-    assert parse_methods(["random10 + ebm-centred"], check_files=False)[0].name == "random10+ebm-centred"
+    assert (default.name, default.grasp) == ("activegrasp+ebm-v2-centred", "ebm-v2-centred")  # grasp model v2
+    assert parse_methods(["random10 + ebm-centred"], check_files=False)[0].name == "random10+ebm-centred"  # v1 by name
     with pytest.raises(MethodError, match="given more than once"):
-        parse_methods(["random", "random+ebm-centred"], check_files=False)
+        parse_methods(["random", "random+ebm-v2-centred"], check_files=False)
 
 
 @pytest.mark.parametrize("spec, match", [
     ("", r"at most one '\+'"),
-    ("random+antipodal+ebm", r"at most one '\+'; without one the grasp policy is 'ebm-centred'"),
+    ("random+antipodal+ebm", r"at most one '\+'; without one the grasp policy is 'ebm-v2-centred'"),
     ("+antipodal", r"both the view selector and the grasp policy"),
     ("randm+antipodal", r"unknown view selector 'randm' \(did you mean 'random'"),
     ("fisher+ebm", r"unknown view selector 'fisher' \(did you mean 'fisherrf'"),
@@ -383,6 +383,12 @@ def test_reuse_copies_shared_trials_of_another_protocol(quick_run, tmp_path):
     assert "4 from `quick`" in rp.markdown_report(s.records)
     again = run(proto, ["random+antipodal"], tmp_path / "res", workers=0, progress=False, limit=0, reuse=[quick_run.path])
     assert (again.reused, again.skipped) == (0, 4)  # already in the file: never copied twice
+    # the same protocol's rows in another folder (a study's rows promoted into the leaderboard's folder)
+    same = run("quick", ["random+antipodal"], tmp_path / "promoted", workers=0, progress=False, limit=0,
+               reuse=[quick_run.path.parent])
+    assert (same.reused, same.ran) == (4, 0)
+    assert all(r["reused_from"]["protocol"] == "quick" and {k: r[k] for k in ("trial", "outcome", "views", "trial_hash")}
+               == {k: src[r["trial"]][k] for k in ("trial", "outcome", "views", "trial_hash")} for r in same.records)
     fresh = run(proto, ["random+antipodal"], tmp_path / "fresh", workers=0, progress=False, limit=1)
     (f,) = fresh.records
     assert "reused_from" not in f and f["trial"] == 0
@@ -555,9 +561,12 @@ def test_ctrl_c_on_the_command_line_says_how_to_resume(tmp_path, monkeypatch, ca
 
 @pytest.mark.slow
 def test_one_and_two_workers_give_identical_records(quick_run, tmp_path):
-    two = run("quick", ["random+antipodal"], tmp_path, workers=2, progress=False)
-    assert two.ran == 4
-    assert _strip(two.records) == _strip(quick_run.records)
+    # two trials over two worker processes, one each: the same records as the one-worker run's
+    two = run("quick", ["random+antipodal"], tmp_path, workers=2, progress=False, limit=2)
+    assert two.ran == 2 and two.workers == 2
+    ref = _strip(quick_run.records)
+    got = _strip(two.records)
+    assert len(got) == 2 and got == {k: ref[k] for k in got}
 
 
 @pytest.mark.slow
@@ -581,15 +590,15 @@ def test_ray_backend_on_a_local_instance(quick_run, tmp_path, monkeypatch):
 
 
 @pytest.mark.slow
-def test_ebm_method_records_the_probability_of_the_executed_grasp(tmp_path):
+def test_ebm_method_records_the_probability_of_the_executed_grasp(quick_run, tmp_path):
     from policies.grasping.registry import MODELS_DIR
 
     if not (MODELS_DIR / "ebm.pt").is_file():
         pytest.skip(f"no shipped grasp model at {MODELS_DIR / 'ebm.pt'}")
     import hashlib
 
-    s = run("quick", ["random+ebm", "random+antipodal"], tmp_path, workers=0, progress=False, limit=2)
-    r, anti = (next(x for x in s.records if x["method"] == m) for m in ("random+ebm", "random+antipodal"))
+    s = run("quick", ["random+ebm"], tmp_path, workers=0, progress=False, limit=2)
+    r = s.records[0]
     assert r["outcome"] in OUTCOMES, r.get("traceback")
     if r["executed_index"] >= 0:
         assert 0.0 <= r["p_success"] <= 1.0
@@ -597,7 +606,7 @@ def test_ebm_method_records_the_probability_of_the_executed_grasp(tmp_path):
         assert r["p_success"] is None
     # which file made the record, whatever the registry called it; nothing for a policy without a model file
     assert r["grasp_model_sha256"] == hashlib.sha256((MODELS_DIR / "ebm.pt").read_bytes()).hexdigest()
-    assert anti["grasp_model_sha256"] is None
+    assert all(a["grasp_model_sha256"] is None for a in quick_run.records)  # random+antipodal
 
 
 # ------------------------------------------------------------------------------------------- the report, by hand

@@ -149,6 +149,11 @@ def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path
     assert table_doc_markdown(loaded, read_choices(cpath, loaded)) in doc.read_text() and "old" not in doc.read_text()
     doc.write_text("# no block\n")
     assert view_table_cli.main(args) == 2
+    # --summary without --grasp reads the file's one table of that shape, whatever its grasp policy (the committed
+    # tables were made with the default of their day); a shape the file lacks is still an error
+    bare = ["--protocol", str(proto), "--out", str(tmp_path / "a"), "--summary", "--no-progress"]
+    assert view_table_cli.main([*bare, "--candidates", "2"]) == 0
+    assert view_table_cli.main([*bare, "--candidates", "3"]) == 2
 
 
 def test_table_method_strings():
@@ -157,7 +162,7 @@ def test_table_method_strings():
 
     m = parse_method("table:8x4+antipodal")
     assert (m.selector, m.grasp) == ("table:8x4", "antipodal") and parse_table_selector(m.selector) == TableSpec(8, 4)
-    assert parse_method("table:3x2").name == "table:3x2+ebm-centred"
+    assert parse_method("table:3x2").name == "table:3x2+ebm-v2-centred"
     with pytest.raises(MethodError, match="table:KxR"):
         parse_method("table:8+antipodal")
     with pytest.raises(MethodError, match="seeds must be in"):
