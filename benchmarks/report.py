@@ -119,8 +119,8 @@ def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = Non
         lines.append("| " + " | ".join(str(c) for c in cells) + " |")
     reused = Counter(r["reused_from"]["protocol"] for r in records if r.get("reused_from"))
     if reused:
-        lines += ["", "Records copied from identical trials of another protocol (`bench run --reuse`: same env settings, "
-                      "scene, target and seed; runs are deterministic on one host): "
+        lines += ["", "Records copied from identical trials of another protocol or results folder (`bench run --reuse`: "
+                      "same env settings, scene, target and seed; runs are deterministic on one host): "
                   + ", ".join(f"{n} from `{p}`" for p, n in sorted(reused.items())) + "."]
     lines += ["", hosts_markdown(records).rstrip("\n")]
     if any_err:

@@ -19,7 +19,7 @@ def test_doc_without_a_path_targets_the_results_page(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert rp.main([str(ROOT / "results" / "paper100"), "--out", str(tmp_path / "out"), "--no-plots", "--doc"]) == 0
     text = doc.read_text()
-    assert "old" not in text and "**paper100** (protocol hash" in text
+    assert "\nold\n" not in text and "**paper100** (protocol hash" in text  # the placeholder line is replaced
 
 
 def test_the_committed_result_blocks_are_up_to_date(tmp_path):

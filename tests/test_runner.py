@@ -750,7 +750,7 @@ def test_report_wall_times_and_readme_block(tmp_path):
     readme.write_text("# x\n\n<!-- bench-report:hand -->\nold\n<!-- /bench-report:hand -->\ntail\n")
     assert rp.main([str(folder), "--out", str(tmp_path / "out"), "--no-plots", "--readme", str(readme)]) == 0
     text = readme.read_text()
-    assert "old" not in text and text.endswith("<!-- /bench-report:hand -->\ntail\n")
+    assert "\nold\n" not in text and text.endswith("<!-- /bench-report:hand -->\ntail\n")
     assert "| A | 6 | 3 | 0 | 1 | 1 | 1 | 60.0 % |" in text
     assert "| A | 6 | 1.5 min | 2 | 240 | vm, 2 | 2026-12-14T18:00:00+0000 |" in text  # a sitting that ran nothing is left out
     assert "| B | 0 |" not in text

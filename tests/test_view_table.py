@@ -146,7 +146,7 @@ def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path
     args = ["--protocol", str(proto), "--candidates", "2", "--grasp", "antipodal", "--out", str(tmp_path / "a"),
             "--summary", "--doc", str(doc)]
     assert view_table_cli.main(args) == 0
-    assert table_doc_markdown(loaded, read_choices(cpath, loaded)) in doc.read_text() and "old" not in doc.read_text()
+    assert table_doc_markdown(loaded, read_choices(cpath, loaded)) in doc.read_text() and "\nold\n" not in doc.read_text()
     doc.write_text("# no block\n")
     assert view_table_cli.main(args) == 2
     # --summary without --grasp reads the file's one table of that shape, whatever its grasp policy (the committed
