@@ -141,24 +141,11 @@ def results_files(path: str | os.PathLike) -> list[Path]:
         return [p]
     if not p.is_dir():
         raise RecordsError(f"{p} is neither a results folder nor a .jsonl file")
-    files = sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(RUNS_SUFFIX) and _holds_records(f))
+    files = sorted(f for f in p.glob("*.jsonl") if not f.name.endswith(RUNS_SUFFIX))
     if not files:
         raise RecordsError(f"{p} holds no <protocol>.jsonl results file (expected the --out of activegrasp bench run)")
     return files
 
-
-def _holds_records(path: Path) -> bool:
-    """Whether a folder's JSONL file is a results file: its first row is a record of ``bench run`` (a study's folder
-    may hold other JSONL data beside its results). An empty file counts (a run that has just started)."""
-    with open(path, "rb") as f:
-        for line in f:
-            if line.strip():
-                try:
-                    first = json.loads(line)
-                except json.JSONDecodeError:
-                    return True  # a results file with a bad line: read_jsonl says where
-                return isinstance(first, dict) and {"method", "trial"} <= first.keys()
-    return True
 
 
 def read_results(path: str | os.PathLike) -> list[dict]:
@@ -173,8 +160,9 @@ def latest_records(records: Iterable[dict]) -> dict[tuple[str, int], dict]:
         try:
             out[(r["method"], int(r["trial"]))] = r
         except (KeyError, TypeError, ValueError):
-            raise RecordsError(f"not a benchmark record (a record of activegrasp bench run has 'method' and an integer "
-                               f"'trial'): {json.dumps(r)[:200]}") from None
+            text = json.dumps(r)
+            raise RecordsError("not a benchmark record (a record of activegrasp bench run has 'method' and an integer "
+                               f"'trial'): {text[:120] + ' ...' if len(text) > 120 else text}") from None
     return out
 
 

@@ -78,10 +78,11 @@ def reusable_records(sources: Iterable[str | os.PathLike], version: str) -> dict
     hashes: dict[tuple[str, str], list[str] | None] = {}
     for f in files:
         try:
-            records = read_jsonl(f)
+            latest = latest_records(read_jsonl(f))
         except RecordsError as e:
-            raise RunError(f"--reuse: {e}") from None
-        for r in latest_records(records).values():
+            raise RunError(f"--reuse: {f} is not a results file, so name the <protocol>.jsonl files to copy from "
+                           f"({e})") from None
+        for r in latest.values():
             if r.get("version") != version or r.get("outcome") in (None, "error"):
                 continue
             fp = r.get("trial_hash")

@@ -49,11 +49,12 @@ def test_a_folder_holds_results_files_and_sittings_logs(tmp_path):
     assert [f.name for f in results_files(tmp_path)] == ["quick.jsonl"]
     assert len(read_results(tmp_path)) == 1
     assert read_sittings(tmp_path / "quick.jsonl") == [{"ran": 1}]
-    # a study's folder holds other JSONL data beside its results: not read as results, but named it is an error
-    (tmp_path / "isolated.jsonl").write_text(json.dumps({"policy": "v2", "outcome": "success"}) + "\n")
-    assert [f.name for f in results_files(tmp_path)] == ["quick.jsonl"]
+    # other JSONL data is not a results file: a clear error, not a KeyError (--reuse reads records this way)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "isolated.jsonl").write_text(json.dumps({"policy": "v2", "outcome": "success"}) + "\n")
     with pytest.raises(RecordsError, match="not a benchmark record"):
-        latest_records(read_results(tmp_path / "isolated.jsonl"))
+        latest_records(read_results(other / "isolated.jsonl"))
     empty = tmp_path / "empty"
     empty.mkdir()
     with pytest.raises(RecordsError, match="holds no <protocol>.jsonl"):

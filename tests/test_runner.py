@@ -396,6 +396,11 @@ def test_reuse_copies_shared_trials_of_another_protocol(quick_run, tmp_path):
     assert {k: v for k, v in f.items() if k not in ignore} == {k: v for k, v in s.records[0].items() if k not in ignore}
     with pytest.raises(RunError, match="no such results file or folder"):
         run(proto, ["random+antipodal"], tmp_path / "res", progress=False, reuse=[tmp_path / "nowhere"])
+    other = tmp_path / "study"
+    other.mkdir()
+    (other / "isolated.jsonl").write_text(json.dumps({"policy": "v2", "outcome": "success"}) + "\n")
+    with pytest.raises(RunError, match=r"isolated.jsonl is not a results file, so name the <protocol>.jsonl files"):
+        run(proto, ["random+antipodal"], tmp_path / "res", progress=False, reuse=[other])
 
 
 def test_records_say_where_they_came_from_and_reuse_keeps_to_one_host(quick_run, tmp_path, capsys):
