@@ -84,3 +84,29 @@ def test_a_checkpoints_calibrator_changes_the_reported_p_not_the_grasps(tmp_path
     torch.save(state, path)
     with pytest.raises(ValueError, match="is not a calibrator"):
         EBMGraspPolicy(path)
+
+
+def test_the_shipped_calibrated_v2_is_v2_with_its_p_mapped():
+    """``ebm_v2cal.pt`` (policy ``ebm-v2cal-centred``) holds ``ebm_v2.pt``'s weights and energy temperature and a Platt
+    map fitted on executed grasps: the same ranked grasps as ``ebm-v2-centred``, p_S through the map."""
+    import torch
+
+    from policies.grasping.ebm.sampler import SamplerConfig
+    from policies.grasping.registry import MODELS_DIR, make_grasp_policy
+
+    v2 = torch.load(MODELS_DIR / "ebm_v2.pt", map_location="cpu", weights_only=True)
+    cal_state = torch.load(MODELS_DIR / "ebm_v2cal.pt", map_location="cpu", weights_only=True)
+    assert v2["model"].keys() == cal_state["model"].keys()
+    assert all(torch.equal(v2["model"][k], cal_state["model"][k]) for k in v2["model"])
+    assert cal_state["meta"]["temperature"] == v2["meta"]["temperature"]
+    cal = Calibrator.from_dict(cal_state["meta"]["calibrator"])
+    assert cal.kind == "platt" and cal.fitted_on >= 100
+    rng = np.random.default_rng(0)
+    pts = np.concatenate([np.c_[rng.normal([0.5, 0.0, 0.05], 0.02, (512, 3)), np.ones(512)],
+                          np.c_[rng.uniform([0.35, -0.15, 0.0], [0.65, 0.15, 0.0], (512, 3)), np.zeros(512)]])
+    sampler = SamplerConfig(num_grasps=32, levels=4)
+    rows0, p0 = make_grasp_policy("ebm-v2-centred", sampler=sampler).from_points(pts, 8, seed=1)
+    rows1, p1 = make_grasp_policy("ebm-v2cal-centred", sampler=sampler).from_points(pts, 8, seed=1)
+    ok = np.isfinite(p0)
+    assert ok.any() and np.array_equal(rows0, rows1, equal_nan=True)
+    np.testing.assert_allclose(p1[ok], cal(p0[ok]), rtol=1e-12)

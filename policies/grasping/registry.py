@@ -23,6 +23,10 @@ name                   what                                                   ne
                        p_S through a Platt calibrator fitted on executed
                        grasps in training-object clutter)
 ``ebm-v2r2-centred``   ``ebm-v2r2`` with centring                              ``assets/models/ebm_v2r2.pt``
+``ebm-v2cal``          ``EBMGraspPolicy`` on grasp model v2 with p_S through  ``assets/models/ebm_v2cal.pt``
+                       a Platt calibrator fitted on v2's executed grasps in
+                       training-object clutter (the same weights and ranking)
+``ebm-v2cal-centred``  ``ebm-v2cal`` with centring                             ``assets/models/ebm_v2cal.pt``
 ``ebm-v2-robust``      ``ebm-v2-centred``, its best 64 grasps ranked by p_S     ``assets/models/ebm_v2.pt``
                        averaged over small pose errors
                        (:mod:`policies.grasping.robust`)
@@ -79,6 +83,11 @@ GRASP_POLICIES: Registry[GraspPolicy] = Registry(
         "ebm-v2r2": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt"}, MODELS_DIR / "ebm_v2r2.pt"),
         "ebm-v2r2-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2r2.pt", "centring": True},
                                   MODELS_DIR / "ebm_v2r2.pt"),
+        # ebm_v2.pt's weights and energy, p_S mapped (after ranking) by a Platt calibrator fitted on ebm-v2-centred's
+        # executed grasps in training-object clutter (MODEL_CARD.md, "ebm_v2cal.pt")
+        "ebm-v2cal": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2cal.pt"}, MODELS_DIR / "ebm_v2cal.pt"),
+        "ebm-v2cal-centred": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2cal.pt", "centring": True},
+                                   MODELS_DIR / "ebm_v2cal.pt"),
         # ebm-v2-centred ranked by p_S under small pose errors (docs/ebm.md, "Ranking by p_S under pose errors")
         "ebm-v2-robust": Entry(_EBM, {"checkpoint": MODELS_DIR / "ebm_v2.pt", "centring": True, "robust": True},
                                MODELS_DIR / "ebm_v2.pt"),
