@@ -25,7 +25,8 @@ ROW = np.array([0.5, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0, 0.04])  # a grasp row inside
 
 @pytest.fixture(scope="module")
 def env():
-    e = ActiveGraspEnv(num_candidates=K)
+    # a budget of 12 views, so the bad actions below (each followed by a view) need a reset only every 12th
+    e = ActiveGraspEnv(num_candidates=K, view_budget=12)
     yield e
     e.close()
 
@@ -120,7 +121,8 @@ BAD_RESETS = [
 
 @pytest.mark.parametrize("make,message", BAD_RESETS, ids=[m for _, m in BAD_RESETS])
 def test_a_bad_reset_is_refused_by_name_and_leaves_no_episode(env, make, message, tmp_path):
-    env.reset(seed=0)
+    if env._needs_reset or env._done:  # an episode in progress (the previous case ends with a fresh one)
+        env.reset(seed=0)
     with pytest.raises(ValueError, match=message):
         env.reset(seed=1, options=make(tmp_path))
     for action in [(0, 1), (1, ROW[None])]:  # neither a view nor a grasp of a half-made episode
