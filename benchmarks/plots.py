@@ -82,7 +82,7 @@ def plot_all(records: Sequence[dict], out_dir: Path, stem: str, methods: Sequenc
         left += vals
     ax.set_yticks(y, names)
     ax.invert_yaxis()
-    ax.set_xlabel("mean seconds per trial")
+    ax.set_xlabel("median seconds per trial, stacked by stage")
     ax.set_title(f"{stem}: time per stage")
     ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.35 if len(rows) < 3 else -0.15), ncol=len(STAGES),
               frameon=False)

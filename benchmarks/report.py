@@ -14,7 +14,7 @@ pair of methods is compared on the trials both ran (non-error): the exact McNema
 binomial test of the discordant pairs (one method succeeds, the other does not) against 1/2. Outputs per
 protocol: ``<protocol>.md``, ``<protocol>.csv`` (one row per method), ``<protocol>_pairs.csv``, and the plots
 ``<protocol>_sr.png`` (SR with intervals), ``<protocol>_reliability.png`` (a reliability diagram per method
-with probabilities) and ``<protocol>_times.png`` (mean seconds per trial by stage). ``--leaderboard`` merges
+with probabilities) and ``<protocol>_times.png`` (median seconds per trial by stage). ``--leaderboard`` merges
 several result folders into one Markdown table; it refuses runs of different protocols (name or content
 hash) or package versions, and a method present in two folders. ``--table`` appends, per method, its online SR
 beside its offline SR and regret on the protocol's view-outcome table
@@ -141,7 +141,7 @@ def markdown_report(records: Sequence[dict], methods: Sequence[str] | None = Non
                   for p in pairs]
         n_under = sum(p.underpowered for p in pairs)
         lines += ["", f"{n_under} of {len(pairs)} pair(s) are underpowered."]
-    lines += ["", "Mean seconds per trial, by stage (wall clock):", "",
+    lines += ["", "Median seconds per trial, by stage (wall clock; the stages' medians need not add up to the total's):", "",
               "| Method | " + " | ".join(label for _, label in STAGES) + " | total |",
               "|---|" + "---|" * (len(STAGES) + 1)]
     for s in rows:

@@ -1,7 +1,7 @@
 """Per-method summaries and paired comparisons of benchmark records: the numbers every report shows.
 
 :func:`summarize` gives one :class:`MethodSummary` per method (the paper's Tab. 1 counts, SR with its Wilson
-interval, ECE, mean seconds per stage); :func:`paired_comparisons` one :class:`PairComparison` per pair of
+interval, ECE, median seconds per stage); :func:`paired_comparisons` one :class:`PairComparison` per pair of
 methods (exact McNemar on the trials both ran, the smallest detectable difference). The Markdown and CSV report
 (:mod:`benchmarks.report`), its plots (:mod:`benchmarks.plots`) and the website (:mod:`benchmarks.site`) all
 read them from here.
@@ -52,7 +52,8 @@ class MethodSummary:
     mean_p_success: float
     protocol_trials: int | None
     times: dict
-    """stage -> mean seconds per trial (over non-error trials), plus ``total``."""
+    """stage -> median seconds per trial (over non-error trials), plus ``total`` (the median trial's wall time). Medians,
+    so that a sitting paused or slowed for a while (a suspended job, a busy machine) does not move the figure."""
 
 
 def method_order(records: Iterable[dict], methods: Sequence[str] | None = None) -> list[str]:
@@ -76,9 +77,9 @@ def summarize(records: Sequence[dict], methods: Sequence[str] | None = None) -> 
         times = {}
         for key, _ in STAGES:
             vals = [_stage_seconds(r, key) for r in ran]
-            times[key] = float(np.mean(vals)) if vals else float("nan")
+            times[key] = float(np.median(vals)) if vals else float("nan")
         walls = [float(r["wall_s"]) for r in ran if r.get("wall_s") is not None]
-        times["total"] = float(np.mean(walls)) if walls else float("nan")
+        times["total"] = float(np.median(walls)) if walls else float("nan")
         totals = {r.get("protocol_trials") for r in mine}
         rows.append(MethodSummary(m, len(mine), counts["success"], counts["drop"], counts["fail"], counts["invalid"],
                                   counts["error"], counts["success"] / n if n else float("nan"), lo, hi, e, len(conf),

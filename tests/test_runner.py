@@ -658,6 +658,7 @@ def test_report_numbers_by_hand(tmp_path):
     # detectable and the tie-or-not is underpowered
     assert (pair.difference, pair.discordance) == (pytest.approx(0.4), pytest.approx(0.4))
     assert math.isnan(pair.detectable) and pair.underpowered
+
     assert rp.mcnemar_exact(0, 6) == pytest.approx(2 / 64) and rp.mcnemar_exact(3, 3) == 1.0
     assert rp.mcnemar_exact(1, 9) == pytest.approx(2 * 11 / 1024)
     assert all(math.isnan(x) for x in rp.wilson(0, 0))
@@ -677,6 +678,16 @@ def test_report_numbers_by_hand(tmp_path):
     pairs = list(csv.DictReader((out / "hand_pairs.csv").read_text().splitlines()))
     assert float(pairs[0]["p_value"]) == pytest.approx(0.5)
     assert {"hand_sr.png", "hand_reliability.png", "hand_times.png"} <= {f.name for f in out.iterdir()}
+
+
+def test_report_times_are_medians_so_a_paused_trial_does_not_move_them():
+    # three trials of 2 s, one of 800 s (its run suspended for 13 minutes during the grasp decision)
+    slow = {"reset": 1.0, "select": [0.1, 0.2], "view_step": [0.25, 0.25], "grasp_decision": 798.5, "grasp_execution": 0.25}
+    recs = [_rec("A", i, "success") for i in range(3)] + [_rec("A", 3, "success", wall_s=800.0, timings=slow)]
+    (a,) = rp.summarize(recs)
+    assert a.times["grasp_decision"] == 0.5 and a.times["total"] == 2.0  # the means would be 200.1 and 201.5
+    text = rp.markdown_report(recs)
+    assert "Median seconds per trial" in text and "| A | 1.00 | 0.30 | 0.50 | 0.50 | 0.25 | 2.00 |" in text
 
 
 def test_reliability_panels_wrap_onto_rows(tmp_path):
