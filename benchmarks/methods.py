@@ -19,7 +19,9 @@ alias              meaning
 A method given without a grasp policy (``activegrasp``) uses the benchmark's default grasp policy,
 :data:`DEFAULT_GRASP_POLICY` (``ebm-v2-centred``), and is recorded by its full name (``activegrasp+ebm-v2-centred``).
 A grasp policy's name never changes what it runs: the default moved from ``ebm-centred`` (grasp model v1) to
-``ebm-v2-centred`` in 0.3, and records of ``...+ebm-centred`` still run v1.
+``ebm-v2-centred`` in 0.3, and records of ``...+ebm-centred`` still run v1. A selector that scores with a grasp
+model (ActiveGrasp) uses the grasp policy's (:meth:`~policies.views.base.ViewSelector.use_grasp_policy`):
+``activegrasp+ebm-v2-centred`` computes its gain with v2; ``activegrasp-v1model`` keeps v1's whatever the policy.
 
 The paper's methods, with that grasp policy: ``random``, ``random10``, ``fisherrf``, ``breyer``, ``activegrasp``
 and ``activegrasp-eq9`` (the printed Eq. 9) (:data:`PAPER_METHODS`).
@@ -143,7 +145,9 @@ def build(method: Method):
 
     if method.selector.startswith("table:"):
         return None, make_grasp_policy(method.grasp)  # a view table chooses no view: it takes them all
-    return make_selector(method.selector), make_grasp_policy(method.grasp)
+    selector, policy = make_selector(method.selector), make_grasp_policy(method.grasp)
+    selector.use_grasp_policy(policy)  # ActiveGrasp scores with the model that grasps (its own file if pinned)
+    return selector, policy
 
 
 def _hint(word: str, choices: list[str]) -> str:

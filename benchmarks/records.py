@@ -87,7 +87,7 @@ def new_record(ctx: RunContext, method, trial, view_budget: int | None) -> dict[
         "method": method.name, "selector": method.selector, "grasp_policy": method.grasp,
         "trial": trial.index, "scene": trial.scene, "scene_seed": trial.scene_seed, "target": trial.target,
         "target_name": trial.target_name, "repeat": trial.repeat, "seed": trial.seed,
-        "view_budget": view_budget, "grasp_model_sha256": None,
+        "view_budget": view_budget, "grasp_model_sha256": None, "selector_model_sha256": None,
         "outcome": None, "reason": "", "executed_index": -1, "p_success": None,
         "views": [], "view_rejections": [], "views_taken": 0, "num_reachable_candidates": None,
         "camera_path_length": 0.0, "sim_time": 0.0, "lift_height": 0.0,

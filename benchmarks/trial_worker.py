@@ -108,6 +108,7 @@ class TrialWorker:
             env_key, env = self._env(method)
             selector, policy = self._policies(method)
             rec["grasp_model_sha256"] = getattr(policy, "checkpoint_sha256", None)
+            rec["selector_model_sha256"] = getattr(selector, "model_sha256", None)
             setup_s = time.perf_counter() - t
             stage = "episode"
             scene = self.scenes.get(trial.scene_file, trial.scene_file)

@@ -70,6 +70,31 @@ def test_registry_names_and_construction():
         make_selector("random", no_such_option=1)
 
 
+def test_activegrasp_scores_with_the_grasp_policys_model_unless_pinned():
+    """The runner's build() offers the grasp policy to the selector: ActiveGrasp takes its energy model (the same
+    object, so gain and grasps come from one model), the -v1model variants and a given checkpoint keep v1's."""
+    import hashlib
+
+    from benchmarks.methods import build, parse_method
+    from policies.grasping.ebm.policy import DEFAULT_CHECKPOINT
+
+    v1 = hashlib.sha256(Path(DEFAULT_CHECKPOINT).read_bytes()).hexdigest()
+    v2 = hashlib.sha256((Path(DEFAULT_CHECKPOINT).parent / "ebm_v2.pt").read_bytes()).hexdigest()
+    sel, pol = build(parse_method("activegrasp+ebm-v2-centred"))
+    assert sel.model is pol.model and sel.model_sha256 == pol.checkpoint_sha256 == v2
+    sel, pol = build(parse_method("activegrasp-eq9+ebm-v2-centred"))
+    assert sel.model is pol.model and sel.model_sha256 == v2
+    for name in ("activegrasp-v1model+ebm-v2-centred", "activegrasp-eq9-v1model+ebm-v2-centred"):
+        sel, pol = build(parse_method(name))
+        assert sel.model is not pol.model and sel.model_sha256 == v1 and pol.checkpoint_sha256 == v2
+    assert build(parse_method("activegrasp-eq9-v1model"))[0].config.gain.hessian_lambda == 1e-4  # still Eq. 9
+    sel, pol = build(parse_method("activegrasp+antipodal"))  # no energy model to take: v1's file
+    assert sel.model_sha256 == v1
+    pinned = make_selector("activegrasp", checkpoint=str(DEFAULT_CHECKPOINT))
+    assert not pinned.use_grasp_policy(build(parse_method("random+ebm-v2-centred"))[1]) and pinned.model_sha256 == v1
+    assert not make_selector("fisherrf").use_grasp_policy(pol) and make_selector("fisherrf").model_sha256 is None
+
+
 def test_unknown_name_says_did_you_mean_and_lists_the_names():
     with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-eq9', 'activegrasp-means', 'breyer'"):
         make_selector("fisher_rf")

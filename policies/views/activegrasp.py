@@ -51,7 +51,10 @@ class ActiveGraspConfig:
     depth, prior precision 1e-4, no lambda I term, unbiased half-batch grad_eta^2, 512 grasps); ``GainConfig()``
     is the printed Eq. 9 (``activegrasp-eq9``)."""
     checkpoint: str | None = None
-    """The grasp model's checkpoint (None: the shipped ``assets/models/ebm.pt``)."""
+    """The grasp model's checkpoint. None: the model of the grasp policy it is paired with
+    (:meth:`ActiveGraspSelector.use_grasp_policy`; the benchmark pairs them), and until then, or with a grasp policy
+    that has no energy model, the shipped ``assets/models/ebm.pt`` (grasp model v1). A path pins the file
+    whatever the grasp policy."""
     threads: int | None = None
     """torch CPU threads during a decision (None: leave torch's setting)."""
 
@@ -68,10 +71,14 @@ class ActiveGraspSelector(MapSelector):
         base = config if config is not None else ActiveGraspConfig()
         self.config = dataclasses.replace(base, **overrides) if overrides else base
         super().__init__(self.config.map)
+        self._pinned = model is not None or self.config.checkpoint is not None
         if model is None:
+            from ..grasping.ebm.checkpoint import file_sha256
             from ..grasping.ebm.policy import DEFAULT_CHECKPOINT, load_model
 
-            model = load_model(self.config.checkpoint or DEFAULT_CHECKPOINT)
+            path = self.config.checkpoint or DEFAULT_CHECKPOINT
+            model = load_model(path)
+            self.model_sha256 = file_sha256(path)
         self.model = model
         self.last_info: dict = {}
         """eta and the mean p_S of the sampled grasps at the last decision; with the ``"split"`` gradient estimate
@@ -81,6 +88,20 @@ class ActiveGraspSelector(MapSelector):
     def reset(self, seed: int | None = None) -> None:
         super().reset(seed)
         self._decision = 0
+
+    def use_grasp_policy(self, policy) -> bool:
+        """Score with ``policy``'s energy model, so the gain is the uncertainty of the grasps that policy would
+        execute (the paper's single calibrated model): ``activegrasp+ebm-v2-centred`` computes its gain with grasp
+        model v2. Not when a checkpoint or model was given, nor for a policy without an energy model (antipodal):
+        then the selector keeps its own. Returns whether it took the policy's model."""
+        from ..grasping.ebm.model import GraspEnergyModel
+
+        model = getattr(policy, "model", None)
+        if self._pinned or not isinstance(model, GraspEnergyModel):
+            return False
+        self.model = model
+        self.model_sha256 = getattr(policy, "checkpoint_sha256", None)
+        return True
 
     def score(self, observation: dict) -> np.ndarray:
         """I(x) of every available candidate (NaN where masked); fills ``last_timings`` and ``last_info``."""
@@ -143,3 +164,35 @@ class ActiveGraspEq9Selector(ActiveGraspSelector):
         if config is None:
             config = ActiveGraspConfig(gain=GainConfig())
         super().__init__(config, model, **overrides)
+
+
+def _pinned_to_v1(config: ActiveGraspConfig, overrides: dict) -> ActiveGraspConfig:
+    from ..grasping.ebm.policy import DEFAULT_CHECKPOINT
+
+    if overrides.get("checkpoint", config.checkpoint) is None:
+        overrides.pop("checkpoint", None)
+        config = dataclasses.replace(config, checkpoint=str(DEFAULT_CHECKPOINT))
+    return config
+
+
+class ActiveGraspV1ModelSelector(ActiveGraspSelector):
+    """``activegrasp`` with its gain computed by grasp model v1 (``assets/models/ebm.pt``) whatever grasp policy
+    executes the grasp. Before the gain followed the grasp policy (2026-12-24), ``activegrasp+ebm-v2-centred`` ran
+    this (v1's gain, v2's grasps); those records are named ``activegrasp-v1model+ebm-v2-centred`` now, and this
+    class reproduces them."""
+
+    name = "activegrasp-v1model"
+
+    def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
+        super().__init__(_pinned_to_v1(config or ActiveGraspConfig(), overrides), model, **overrides)
+
+
+class ActiveGraspEq9V1ModelSelector(ActiveGraspSelector):
+    """``activegrasp-eq9`` with its gain computed by grasp model v1 whatever the grasp policy (the records of
+    ``activegrasp-eq9+ebm-v2-centred`` made before 2026-12-24, now named ``activegrasp-eq9-v1model+ebm-v2-centred``)."""
+
+    name = "activegrasp-eq9-v1model"
+
+    def __init__(self, config: ActiveGraspConfig | None = None, model=None, **overrides):
+        base = config if config is not None else ActiveGraspConfig(gain=GainConfig())
+        super().__init__(_pinned_to_v1(base, overrides), model, **overrides)

@@ -31,6 +31,16 @@ class ViewSelector(abc.ABC):
         """Start an episode (selectors with state or randomness override this; call super)."""
         self.last_scores, self.last_timings = None, {}
 
+    def use_grasp_policy(self, policy) -> bool:
+        """Offered the grasp policy the selector's views will feed (the benchmark calls this once per worker,
+        :func:`benchmarks.methods.build`). A selector whose score depends on a grasp model (ActiveGrasp's gain)
+        takes the policy's model here; the others ignore it. Returns whether the selector now uses it."""
+        return False
+
+    model_sha256: str | None = None
+    """SHA-256 of the grasp-model file the selector scores with (None: it uses none, or a model passed in); a
+    benchmark record keeps it as ``selector_model_sha256``."""
+
     def select(self, observation: dict) -> int:
         """Index of the next view: the best-scoring available candidate."""
         mask = available(observation)

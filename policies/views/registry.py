@@ -2,22 +2,25 @@
 
 Built-in names (each resolved lazily, so importing this module imports neither torch nor the Gaussian map):
 
-====================  ==================================================  ==========================================
-name                  class                                               module
-====================  ==================================================  ==========================================
-``random``            :class:`~policies.views.random.RandomViewSelector`  ``policies.views.random``
-``fisherrf``          :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
-``breyer``            :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
-``top``               :class:`~policies.views.top.TopViewSelector` (the   ``policies.views.top``
-                      view most from above; a scene-blind baseline)
-``activegrasp``       ``ActiveGraspSelector`` (the authors' run form,     ``policies.views.activegrasp``
-                      unbiased grad_eta^2)
-``activegrasp-eq9``   ``ActiveGraspEq9Selector`` (the printed Eq. 9)      ``policies.views.activegrasp``
-``activegrasp-means`` ``ActiveGraspMeansSelector`` (Eq. 9, lambda on     ``policies.views.activegrasp``
-                      the means)
-``rl:<run dir>``      :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent;
-                                                                          ``rl:rl_main``: the shipped one)
-====================  ==================================================  ==========================================
+=========================  ==================================================  ==========================================
+name                       class                                               module
+=========================  ==================================================  ==========================================
+``random``                 :class:`~policies.views.random.RandomViewSelector`  ``policies.views.random``
+``fisherrf``               :class:`~policies.views.fisherrf.FisherRFSelector`  ``policies.views.fisherrf``
+``breyer``                 :class:`~policies.views.breyer.BreyerSelector`      ``policies.views.breyer``
+``top``                    :class:`~policies.views.top.TopViewSelector` (the   ``policies.views.top``
+                           view most from above; a scene-blind baseline)
+``activegrasp``            ``ActiveGraspSelector`` (the authors' run form,     ``policies.views.activegrasp``
+                           unbiased grad_eta^2)
+``activegrasp-eq9``        ``ActiveGraspEq9Selector`` (the printed Eq. 9)      ``policies.views.activegrasp``
+``activegrasp-means``      ``ActiveGraspMeansSelector`` (Eq. 9, lambda on      ``policies.views.activegrasp``
+                           the means)
+``activegrasp-v1model``    ``ActiveGraspV1ModelSelector`` (``activegrasp``     ``policies.views.activegrasp``
+                           scored by grasp model v1 whatever the grasp
+                           policy; ``activegrasp-eq9-v1model`` likewise)
+``rl:<run dir>``           :class:`~policies.views.rl.RLViewSelector`          ``policies.views.rl`` (a trained agent;
+                                                                               ``rl:rl_main``: the shipped one)
+=========================  ==================================================  ==========================================
 
 A researcher adds a selector in one file and either registers it (``register_selector("mine", MySelector)``)
 or passes its import path (``make_selector("my_pkg.my_mod:MySelector", some_option=3)``); the benchmark, the
@@ -51,6 +54,8 @@ SELECTORS: Registry[ViewSelector] = Registry(
         "activegrasp": Entry("policies.views.activegrasp:ActiveGraspSelector"),
         "activegrasp-means": Entry("policies.views.activegrasp:ActiveGraspMeansSelector"),
         "activegrasp-eq9": Entry("policies.views.activegrasp:ActiveGraspEq9Selector"),
+        "activegrasp-v1model": Entry("policies.views.activegrasp:ActiveGraspV1ModelSelector"),
+        "activegrasp-eq9-v1model": Entry("policies.views.activegrasp:ActiveGraspEq9V1ModelSelector"),
     })
 """The view selectors by name (:class:`policies.registry.Registry`)."""
 
