@@ -96,7 +96,7 @@ def test_activegrasp_scores_with_the_grasp_policys_model_unless_pinned():
 
 
 def test_unknown_name_says_did_you_mean_and_lists_the_names():
-    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-eq9', 'activegrasp-means', 'breyer'"):
+    with pytest.raises(SelectorNotFoundError, match=r"did you mean 'fisherrf'\?.*allowed names: \['activegrasp', 'activegrasp-eq9', 'activegrasp-eq9-v1model', 'activegrasp-means', 'activegrasp-v1model', 'breyer'"):
         make_selector("fisher_rf")
     with pytest.raises(ValueError, match="did you mean 'breyer'"):  # SelectorNotFoundError is a ValueError
         make_selector("Breier")
