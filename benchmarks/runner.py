@@ -22,7 +22,9 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -300,6 +302,15 @@ def _count(low: int, what: str):
     return parse
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill``, a batch scheduler's stop), turned into the same orderly stop as Ctrl-C: the finished
+    trials are kept and the sitting is logged as interrupted."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     """``activegrasp bench run``: run a protocol, then print its table."""
     ap = argparse.ArgumentParser(prog="activegrasp bench run", description=__doc__.splitlines()[0],
@@ -337,6 +348,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.address and a.backend != "ray":
         ap.error("--address is for --backend ray")
     workers = a.workers if a.workers is not None else (None if a.backend == "ray" and a.address else 1)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if threading.current_thread() is threading.main_thread() \
+        else None
     try:
         summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
                       threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
@@ -344,12 +357,16 @@ def main(argv: list[str] | None = None) -> int:
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        # The trials finished before Ctrl-C are in the results file and the sitting is logged (run's finally);
-        # the ones in flight run again next time.
-        print(f"\nactivegrasp bench run: interrupted; the finished trials are kept in {a.out or 'results/'}, and the "
+    except KeyboardInterrupt as e:
+        # The trials finished before Ctrl-C (or SIGTERM) are in the results file and the sitting is logged (run's
+        # finally); the ones in flight run again next time.
+        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
+        print(f"\nactivegrasp bench run: {what}; the finished trials are kept in {a.out or 'results/'}, and the "
               "same command resumes", file=sys.stderr)
-        return 130
+        return 143 if isinstance(e, Terminated) else 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     rate = f", {summary.trials_per_hour:.0f} trials/hour" if summary.ran else ""
     print(f"{summary.path}: ran {summary.ran} trials in {summary.wall_s:.1f} s wall ({summary.backend}, "
           f"{summary.workers} worker(s){rate}); {summary.skipped} were already done"

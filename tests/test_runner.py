@@ -564,6 +564,35 @@ def test_ctrl_c_on_the_command_line_says_how_to_resume(tmp_path, monkeypatch, ca
     assert len((out / "ctrlc.jsonl").read_text().splitlines()) == 1
 
 
+class TerminatingSelector(InterruptingSelector):
+    """Random views, except a SIGTERM to this process on the trial whose seed is $ACTIVEGRASP_TEST_RAISE_SEED."""
+
+    def select(self, observation):
+        if str(self._seed) == os.environ.get("ACTIVEGRASP_TEST_RAISE_SEED"):
+            os.kill(os.getpid(), signal.SIGTERM)
+        return RandomViewSelector.select(self, observation)
+
+
+def test_sigterm_on_the_command_line_stops_like_ctrl_c(tmp_path, monkeypatch, capsys):
+    """``kill`` (SIGTERM) stops the CLI in order: exit 143, the finished trial kept, the sitting logged as
+    interrupted, and SIGTERM's handler restored afterwards."""
+    from benchmarks.runner import main
+
+    proto = _protocol_file(tmp_path, "term", [7, 8])
+    trials = trial_list(load_protocol(proto))
+    monkeypatch.setenv("ACTIVEGRASP_TEST_RAISE_SEED", str(trials[1].seed))
+    out = tmp_path / "res"
+    before = signal.getsignal(signal.SIGTERM)
+    code = main(["--protocol", str(proto), "--methods", f"{__name__}:TerminatingSelector+antipodal", "--out", str(out),
+                 "--workers", "0", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 143 and "terminated (SIGTERM)" in err and "same command resumes" in err
+    assert len((out / "term.jsonl").read_text().splitlines()) == 1
+    (sitting,) = [json.loads(line) for line in (out / "term.runs.jsonl").read_text().splitlines()]
+    assert sitting["interrupted"] and sitting["ran"] == 1
+    assert signal.getsignal(signal.SIGTERM) == before
+
+
 @pytest.mark.slow
 def test_one_and_two_workers_give_identical_records(quick_run, tmp_path):
     # two trials over two worker processes, one each: the same records as the one-worker run's
