@@ -60,6 +60,24 @@ def test_round_trip_and_bad_input():
         Calibrator.from_dict({"kind": "platt"})
 
 
+def test_the_torch_map_is_the_numpy_map_and_its_gradient_is_the_slope():
+    import torch
+
+    p = np.r_[0.0, 1e-4, np.linspace(0.01, 0.99, 97), 1 - 1e-4, 1.0]
+    for cal in (Calibrator("platt", (1.38, -1.62)), fit_isotonic(*_overconfident(400, 3))):
+        t = torch.tensor(p, dtype=torch.float64, requires_grad=True)
+        out = cal.torch(t)
+        np.testing.assert_allclose(out.detach().numpy(), cal(p), rtol=1e-12, atol=1e-15)
+        (g,) = torch.autograd.grad(out.sum(), t)
+        inner = (p > 0.02) & (p < 0.98)
+        h = 1e-6
+        fd = (cal(p + h) - cal(p - h)) / (2 * h)
+        n = len(cal.params) // 2
+        knots = np.asarray(cal.params[:n]) if cal.kind == "isotonic" else np.zeros(0)
+        smooth = inner & np.all(np.abs(p[:, None] - knots[None]) > 2 * h, axis=1)  # not on a kink
+        np.testing.assert_allclose(g.numpy()[smooth], fd[smooth], rtol=1e-5, atol=1e-8)
+
+
 def test_a_checkpoints_calibrator_changes_the_reported_p_not_the_grasps(tmp_path):
     import torch
 

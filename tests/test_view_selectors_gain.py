@@ -402,6 +402,41 @@ def test_activegrasp_default_is_the_run_form_and_reports_its_noise():
     assert np.array_equal(again.score(_sphere_observation([0, 20], cand)), s)
 
 
+def test_activegrasp_entropy_is_of_the_p_s_its_grasp_policy_reports():
+    """A checkpoint's calibrator (``ebm-v2cal``'s Platt map) maps the p_S the grasp policy reports, so the gain's
+    entropy is taken through it too: the shipped map changes the scores, and a constant map leaves no uncertainty
+    to reduce (grad_eta = 0, every gain 0, eta = H(0.3)) on the same sampled grasps."""
+    import copy
+    import dataclasses
+
+    from policies.grasping.ebm.calibrators import Calibrator
+    from policies.grasping.ebm.sampler import SamplerConfig
+    from policies.grasping.registry import MODELS_DIR
+    from policies.views.activegrasp import ActiveGraspSelector
+    from policies.views.grasp_information import GainConfig
+
+    cand = [0, 160, 180]
+    gain = dataclasses.replace(GainConfig.reference(), sampler=SamplerConfig(num_grasps=64, levels=4))
+
+    def run(calibrator):
+        sel = ActiveGraspSelector(gain=gain, threads=1, checkpoint=str(MODELS_DIR / "ebm_v2.pt"))
+        if calibrator is not None:
+            sel.model = copy.deepcopy(sel.model)
+            sel.model.output_calibrator = calibrator
+        sel.reset(seed=0)
+        return sel.score(_sphere_observation([0, 20], cand)), sel.last_info
+
+    plain, info = run(None)
+    assert np.isfinite(plain).all() and np.abs(plain).max() > 0
+    mapped, info_mapped = run(Calibrator("platt", (1.3837867156741912, -1.6201228040669324)))
+    assert np.isfinite(mapped).all() and not np.allclose(mapped, plain, rtol=1e-3)
+    assert info_mapped["mean_p_success"] != info["mean_p_success"]
+    flat, info_flat = run(Calibrator("isotonic", (0.0, 1.0, 0.3, 0.3)))
+    assert np.array_equal(flat, np.zeros(len(cand)))
+    h = -(0.3 * np.log(0.3) + 0.7 * np.log(0.7))
+    assert abs(info_flat["mean_p_success"] - 0.3) < 1e-6 and abs(info_flat["eta"] - h) < 1e-5
+
+
 @pytest.mark.slow
 def test_activegrasp_and_breyer_run_full_episodes_with_the_ebm_grasp_policy():
     from policies.grasping.ebm.policy import EBMGraspPolicy

@@ -133,7 +133,10 @@ def entropy_gradient(model, gmap, cfg: GainConfig = GainConfig(), seed: int = 0)
     sigma = float(sigma_of(cfg.sampler.k_min))
     log_ps, _ = model.log_probs(scene, T, width, sigma)  # the energy the grasps were sampled from
     calibrated = getattr(model, "calibrated_log_probs", None)
-    p_s = calibrated(scene, T, width, sigma)[0].exp()[0] if calibrated else log_ps.exp()[0]  # the reported p_S
+    p_s = calibrated(scene, T, width, sigma)[0].exp()[0] if calibrated else log_ps.exp()[0]
+    mapped = getattr(model, "output_calibrator", None)
+    if mapped is not None:  # the reported p_S goes through the checkpoint's calibrator too (after ranking, in the policy)
+        p_s = mapped.torch(p_s)
     h = bernoulli_entropy(p_s)
     energy = -log_ps[0] if cfg.energy_scale == 1.0 else -cfg.energy_scale * log_ps[0]
     extra: dict = {}

@@ -69,6 +69,27 @@ class Calibrator:
         out[ok] = np.clip(out[ok], EPS, 1 - EPS)
         return out
 
+    def torch(self, p):
+        """The same map on a torch tensor, differentiable in ``p`` (the clips aside: Platt's through the logistic,
+        isotonic's through the slope of its linear pieces). ActiveGrasp's gain differentiates the entropy of the
+        reported p_S through it (:func:`policies.views.grasp_information.entropy_gradient`)."""
+        import torch
+
+        if self.kind == "platt":
+            a, b = self.params
+            q = p.clamp(EPS, 1 - EPS)
+            out = torch.sigmoid(a * torch.log(q / (1 - q)) + b)
+        else:
+            n = len(self.params) // 2
+            x = torch.as_tensor(self.params[:n], dtype=p.dtype)
+            y = torch.as_tensor(self.params[n:], dtype=p.dtype)
+            pc = p.clamp(float(x[0]), float(x[-1]))
+            i = (torch.searchsorted(x, pc.detach(), right=True) - 1).clamp(0, n - 2)
+            dx = x[i + 1] - x[i]
+            t = torch.where(dx > 0, (pc - x[i]) / torch.where(dx > 0, dx, torch.ones_like(dx)), torch.ones_like(pc))
+            out = y[i] + t * (y[i + 1] - y[i])
+        return out.clamp(EPS, 1 - EPS)
+
     def to_dict(self) -> dict:
         return {"kind": self.kind, "params": [float(v) for v in self.params], "fitted_on": int(self.fitted_on)}
 
