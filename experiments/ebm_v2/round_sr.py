@@ -71,6 +71,13 @@ def summary(res: dict, scenes: list[int]) -> dict:
     return {"scenes": n, **{k: round(float((codes == i).mean()), 4) if n else None for i, k in enumerate(names)}}
 
 
+def write_report(path: str | None, report: dict) -> None:
+    """The figures as indented JSON at ``path`` (its folder made), if a path is given."""
+    if path:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        Path(path).write_text(json.dumps(report, indent=1) + "\n")
+
+
 def main(argv=None) -> int:
     from benchmarks.stats import mcnemar_exact, wilson
 
@@ -105,9 +112,7 @@ def main(argv=None) -> int:
                    "only_earlier": lost, "only_later": gained, "p_mcnemar": round(mcnemar_exact(lost, gained), 4)}
             report["paired"].append(row)
             print(f"paired rounds {k} vs {k + 1}, {split} objects: {row}")
-    if a.out:
-        Path(a.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.out).write_text(json.dumps(report, indent=1) + "\n")
+    write_report(a.out, report)
     return 0
 
 
