@@ -311,6 +311,42 @@ def _raise_terminated(signum, frame):
     raise Terminated
 
 
+class OrderlyStop:
+    """The stop of a long command (``bench run``, ``bench table``) on Ctrl-C or SIGTERM: a context manager that
+    turns SIGTERM into :class:`Terminated` while it is open, and on either signal prints one line saying that the
+    finished trials are kept in ``out`` and that the same command resumes, instead of a traceback. After the
+    block, ``rc`` is None (no stop) or the exit status (130 for Ctrl-C, 143 for SIGTERM)::
+
+        with OrderlyStop("activegrasp bench run", out) as stop:
+            summary = run(...)
+        if stop.rc is not None:
+            return stop.rc
+
+    The trials finished before the signal are in the results file and the sitting is logged (:func:`run`'s
+    ``finally``); the ones in flight run again next time."""
+
+    def __init__(self, prog: str, out: str | Path):
+        self.prog, self.out, self.rc = prog, str(out), None
+        self._previous = None
+
+    def __enter__(self) -> "OrderlyStop":
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        return self
+
+    def __exit__(self, kind, exc, tb) -> bool:
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+            self._previous = None
+        if not isinstance(exc, KeyboardInterrupt):
+            return False
+        term = isinstance(exc, Terminated)
+        print(f"\n{self.prog}: {'terminated (SIGTERM)' if term else 'interrupted'}; the finished trials are kept in "
+              f"{self.out}, and the same command resumes", file=sys.stderr)
+        self.rc = 143 if term else 130
+        return True
+
+
 def main(argv: list[str] | None = None) -> int:
     """``activegrasp bench run``: run a protocol, then print its table."""
     ap = argparse.ArgumentParser(prog="activegrasp bench run", description=__doc__.splitlines()[0],
@@ -348,25 +384,16 @@ def main(argv: list[str] | None = None) -> int:
     if a.address and a.backend != "ray":
         ap.error("--address is for --backend ray")
     workers = a.workers if a.workers is not None else (None if a.backend == "ray" and a.address else 1)
-    previous = signal.signal(signal.SIGTERM, _raise_terminated) if threading.current_thread() is threading.main_thread() \
-        else None
     try:
-        summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
-                      threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
-                      reuse=a.reuse, reuse_across_hosts=a.reuse_across_hosts, keep_views=a.keep_views)
+        with OrderlyStop("activegrasp bench run", a.out) as stop:
+            summary = run(a.protocol, a.methods, a.out, workers=workers, backend=a.backend, address=a.address,
+                          threads=a.threads, progress=not a.no_progress, retry_errors=a.retry_errors, limit=a.limit,
+                          reuse=a.reuse, reuse_across_hosts=a.reuse_across_hosts, keep_views=a.keep_views)
     except (RunError, ValueError, FileNotFoundError, ImportError) as e:
         print(f"activegrasp bench run: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt as e:
-        # The trials finished before Ctrl-C (or SIGTERM) are in the results file and the sitting is logged (run's
-        # finally); the ones in flight run again next time.
-        what = "terminated (SIGTERM)" if isinstance(e, Terminated) else "interrupted"
-        print(f"\nactivegrasp bench run: {what}; the finished trials are kept in {a.out or 'results/'}, and the "
-              "same command resumes", file=sys.stderr)
-        return 143 if isinstance(e, Terminated) else 130
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+    if stop.rc is not None:
+        return stop.rc
     rate = f", {summary.trials_per_hour:.0f} trials/hour" if summary.ran else ""
     print(f"{summary.path}: ran {summary.ran} trials in {summary.wall_s:.1f} s wall ({summary.backend}, "
           f"{summary.workers} worker(s){rate}); {summary.skipped} were already done"

@@ -17,7 +17,7 @@ from . import view_table, view_table_scores
 from .methods import DEFAULT_GRASP_POLICY
 from .protocol import load_protocol
 from .report import RESULTS_DOC, ReportError, splice
-from .runner import RunError, _count, run
+from .runner import OrderlyStop, RunError, _count, run
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,8 +60,11 @@ def main(argv: list[str] | None = None) -> int:
                                  "name one with --grasp")
             method = same_shape[0] if same_shape else method
         if not a.summary:
-            s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
-                    retry_errors=a.retry_errors, limit=a.limit)
+            with OrderlyStop("activegrasp bench table", a.out) as stop:
+                s = run(a.protocol, [method], a.out, workers=a.workers, threads=a.threads, progress=not a.no_progress,
+                        retry_errors=a.retry_errors, limit=a.limit)
+            if stop.rc is not None:
+                return stop.rc
             print(f"{s.path}: ran {s.ran} table trials in {s.wall_s:.1f} s wall ({s.workers} worker(s)); "
                   f"{s.skipped} were already done")
         table = view_table.load_table(path, method)

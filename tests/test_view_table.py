@@ -287,3 +287,25 @@ def test_best_fixed_position_is_cross_fitted_on_a_synthetic_table():
     assert abs(np.mean(better) - 0.45) < 0.006
     ys = [np.ones((4, 2)), np.ones((4, 2)), np.ones((3, 2))]  # the odd-sized trial is left out
     assert crossfit_best_position(ys) == (1.0, 2)
+
+
+@pytest.mark.parametrize("signal_, code, said", [(None, 130, "interrupted"), ("term", 143, "terminated (SIGTERM)")])
+def test_a_stopped_table_build_says_how_to_resume(tmp_path, monkeypatch, capsys, signal_, code, said):
+    """Ctrl-C (or SIGTERM) during ``bench table`` stops like ``bench run``: one line that says the finished trials
+    are kept and the same command resumes, the exit status of the signal, no traceback, SIGTERM's handler back."""
+    import signal as sig
+
+    from benchmarks import runner, view_table_cli
+
+    def stopped_run(*args, **kwargs):
+        if signal_ == "term":
+            runner._raise_terminated(sig.SIGTERM, None) if sig.getsignal(sig.SIGTERM) is runner._raise_terminated \
+                else pytest.fail("bench table did not turn SIGTERM into an orderly stop")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(view_table_cli, "run", stopped_run)
+    before = sig.getsignal(sig.SIGTERM)
+    rc = view_table_cli.main(["--protocol", "quick", "--out", str(tmp_path / "tables"), "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == code and said in err and "same command resumes" in err and str(tmp_path / "tables") in err
+    assert "Traceback" not in err and sig.getsignal(sig.SIGTERM) == before
