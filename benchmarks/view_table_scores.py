@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from policies.views.base import ViewSelector
+
 from .view_table import TABLE_PREFIX, LoadedTable, load_table, summary_markdown
 
 TABLE_MARK = "<!-- bench-table:{} -->", "<!-- /bench-table:{} -->"
@@ -52,10 +54,12 @@ def _write(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def _merge(path: Path, header: dict, updates: dict[str, dict[str, tuple[int, float]]]) -> None:
+def _merge(path: Path, header: dict, updates: dict[str, dict[str, tuple[int, float]]],
+           models: dict[str, str] | None = None) -> None:
     """Add ``updates`` (selector -> {trial: (choice, seconds)}) to the choices file under an exclusive lock,
     re-reading it first: several scorers (e.g. a slow selector in one process, the fast ones in another) may
-    write the same file without losing each other's choices."""
+    write the same file without losing each other's choices. ``models``: selector -> SHA-256 of the grasp-model
+    file it scored with (kept as the selector's ``model_sha256``)."""
     import fcntl
 
     with open(path.with_name(path.name + ".lock"), "w") as lock:
@@ -68,6 +72,8 @@ def _merge(path: Path, header: dict, updates: dict[str, dict[str, tuple[int, flo
             for t, (choice, seconds) in trials.items():
                 entry["trials"][t] = choice
                 entry.setdefault("select_s", {})[t] = seconds
+            if (models or {}).get(name):
+                entry["model_sha256"] = models[name]
         _write(path, data)
 
 
@@ -117,6 +123,7 @@ def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | 
     have = read_choices(path, table)
     header = {"protocol": table.protocol, "table": table.method, "bits_key": host_facts().get("bits_key")}
     selectors = {n: make_selector(n) for n in names}  # an unknown name fails before any work
+    _share_grasp_model(table, selectors.values())
     todo = [t for t in sorted(table.outcomes) if any(t not in have.get(n, {}) for n in names)]
     if not todo:
         return read_choices(path, table)
@@ -132,8 +139,25 @@ def score_selectors(table: LoadedTable, protocol, names: list[str], path: str | 
             choice = int(sel.select(dict(obs, candidate_mask=obs["candidate_mask"].copy())))
             updates[name] = {str(t): (choice, round(time.perf_counter() - t0, 3))}
             have.setdefault(name, {})[t] = choice
-        _merge(path, header, updates)
+        _merge(path, header, updates, {n: sel.model_sha256 for n, sel in selectors.items() if sel.model_sha256})
     return read_choices(path, table)
+
+
+def _share_grasp_model(table: LoadedTable, selectors) -> None:
+    """Give the selectors the table's grasp policy, as the benchmark's ``build`` does online: ActiveGrasp then scores
+    with the model that grasped the table's rows (``ebm-v2-centred``'s v2, not its own default file), so its
+    offline choice is the one ``activegrasp+<that policy>`` would make."""
+    from policies.grasping.registry import make_grasp_policy
+
+    grasp = table.method.split("+", 1)[1] if "+" in table.method else None
+    policy = None
+    for sel in selectors:
+        if type(sel).use_grasp_policy is ViewSelector.use_grasp_policy:
+            continue  # a selector without a grasp model: nothing to share (and no checkpoint to load)
+        if policy is None and grasp is not None:
+            policy = make_grasp_policy(grasp)
+        if policy is not None:
+            sel.use_grasp_policy(policy)
 
 
 def offline_choices(table: LoadedTable, selector, protocol, env=None) -> dict[int, int]:

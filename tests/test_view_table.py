@@ -309,3 +309,20 @@ def test_a_stopped_table_build_says_how_to_resume(tmp_path, monkeypatch, capsys,
     err = capsys.readouterr().err
     assert rc == code and said in err and "same command resumes" in err and str(tmp_path / "tables") in err
     assert "Traceback" not in err and sig.getsignal(sig.SIGTERM) == before
+
+
+def test_offline_activegrasp_scores_with_the_tables_grasp_model():
+    """Offline, as online (``benchmarks.methods.build``), ActiveGrasp's gain uses the model that grasped the table's
+    rows: on a v2 table it scores with v2, a pinned variant keeps v1, and a selector without a model is untouched."""
+    from benchmarks.view_table import LoadedTable
+    from benchmarks.view_table_scores import _share_grasp_model
+    from policies.grasping.registry import make_grasp_policy
+    from policies.views.registry import make_selector
+
+    v1, v2 = (make_grasp_policy(n).checkpoint_sha256 for n in ("ebm-centred", "ebm-v2-centred"))
+    assert v1 != v2
+    sels = {n: make_selector(n) for n in ("activegrasp", "activegrasp-v1model", "random")}
+    assert sels["activegrasp"].model_sha256 == v1  # its own default file, before the table's policy is shared
+    _share_grasp_model(LoadedTable("occluded", "table:6x2+ebm-v2-centred", {}, {}, {}, []), sels.values())
+    assert sels["activegrasp"].model_sha256 == v2 and sels["activegrasp-v1model"].model_sha256 == v1
+    assert sels["random"].model_sha256 is None
