@@ -308,9 +308,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--doc", "--readme", dest="readme", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
                     help=f"also put each protocol's tables into this Markdown file (no path: {RESULTS_DOC}), between "
                     "its '<!-- bench-report:PROTOCOL -->' and '<!-- /bench-report:PROTOCOL -->' lines")
-    ap.add_argument("--table", metavar="PATH", default=None,
-                    help="a view-outcome tables folder ('bench table --out', e.g. results/tables) or table file: put "
-                         "each method's offline SR and regret on its protocol's table beside its online SR")
+    ap.add_argument("--table", metavar="PATH", nargs="+", default=None,
+                    help="view-outcome tables folders ('bench table --out', e.g. results/tables) or table files: put "
+                         "each method's offline SR and regret on its protocol's table of its own grasp policy beside "
+                         "its online SR (several paths: tables of several grasp policies)")
     ap.add_argument("--html", metavar="DIR", default=None,
                     help="write the results website into DIR instead (index.html, plots/, thumbs/; opens from disk, "
                          "no network): leaderboard, pair matrix, plots and every trial (benchmarks.site)")
@@ -350,12 +351,12 @@ def main(argv: list[str] | None = None) -> int:
             if a.table:
                 from .view_table_scores import online_offline_markdown, table_for_report
 
-                found = table_for_report(a.table, proto)
-                if found is None:
-                    print(f"activegrasp bench report: {a.table} has no view-outcome table of {proto!r}; its report "
-                          "has no offline column", file=sys.stderr)
+                found = [f for f in (table_for_report(t, proto) for t in a.table) if f is not None]
+                if not found:
+                    print(f"activegrasp bench report: {' '.join(a.table)} has no view-outcome table of {proto!r}; its "
+                          "report has no offline column", file=sys.stderr)
                 else:
-                    extra = online_offline_markdown(latest(recs), *found)
+                    extra = online_offline_markdown(latest(recs), found)
             md = write_report(recs, out, proto, plots=not a.no_plots, runs=sittings(a.results, proto), extra=extra)
             print(md)
             if a.readme:

@@ -3,6 +3,7 @@
     activegrasp bench table --protocol paper100 --out results/tables              # K = 6, R = 2, ebm-v2-centred
     activegrasp bench table --protocol oneview --out results/tables --summary --score random fisherrf
     activegrasp bench table --protocol oneview --out results/tables --summary --doc     # into docs/results.md
+    activegrasp bench table --protocol occluded --out results/tables/v2 --summary --doc --block occluded-v2
 
 The table itself is :mod:`benchmarks.view_table`, its offline scores :mod:`benchmarks.view_table_scores`; this module is its command line (it runs the table through
 :mod:`benchmarks.runner`, which :mod:`benchmarks.view_table` must not import).
@@ -46,6 +47,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--doc", metavar="PATH", nargs="?", const=RESULTS_DOC, default=None,
                     help=f"write the figures and scores into PATH's '<!-- bench-table:<protocol> -->' block "
                          f"(default {RESULTS_DOC})")
+    ap.add_argument("--block", metavar="NAME", default=None,
+                    help="with --doc: the block's name, '<!-- bench-table:NAME -->' (default: the protocol's name; "
+                         "e.g. occluded-v2 for a second table of occluded, made with another grasp policy)")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     try:
@@ -76,9 +80,9 @@ def main(argv: list[str] | None = None) -> int:
         if choices:
             print(view_table_scores.scores_markdown(table, choices))
         if a.doc:
-            splice(a.doc, table.protocol, view_table_scores.table_doc_markdown(table, choices),
-                   marks=view_table_scores.TABLE_MARK)
-            print(f"wrote the {table.protocol} table figures into {a.doc}")
+            block = a.block or table.protocol
+            splice(a.doc, block, view_table_scores.table_doc_markdown(table, choices), marks=view_table_scores.TABLE_MARK)
+            print(f"wrote the {table.protocol} table figures into {a.doc} (block {block!r})")
     except (RunError, ReportError, ValueError, FileNotFoundError) as e:
         print(f"activegrasp bench table: {e}", file=sys.stderr)
         return 2

@@ -206,20 +206,34 @@ def table_doc_markdown(table: LoadedTable, choices: dict[str, dict[int, int]]) -
     return text
 
 
-def online_offline_markdown(records: list[dict], table: LoadedTable, choices: dict[str, dict[int, int]]) -> str:
+def online_offline_markdown(records: list[dict], table, choices: dict[str, dict[int, int]] | None = None) -> str:
     """Each benchmark method's online SR beside its selector's offline score on the protocol's view-outcome table
     (``bench report --table``): on the trials both cover, the online SR, the offline expected SR, the regret to the
-    cross-fitted ceiling and the ceiling. Offline figures need a table of the method's own grasp policy and the
-    selector's choices in the choices file; otherwise the row says which is missing."""
+    cross-fitted ceiling and the ceiling. ``table``: one :class:`LoadedTable` (with its ``choices``), or a list of
+    ``(table, choices)`` pairs, tables of one protocol made with different grasp policies: each method is scored on
+    the table of its own grasp policy. Offline figures need such a table and the selector's choices in its choices
+    file; otherwise the row says which is missing."""
     from .view_table_stats import offline_score
 
-    table_grasp = table.method.split("+", 1)[1] if "+" in table.method else ""
+    pairs = [(table, choices or {})] if isinstance(table, LoadedTable) else list(table)
+    if not pairs:
+        raise ValueError("online_offline_markdown needs at least one view-outcome table")
+    by_grasp = {}
+    for tab, ch in pairs:
+        by_grasp.setdefault(tab.method.split("+", 1)[1] if "+" in tab.method else "", (tab, ch))
     by_method: dict[str, list[dict]] = {}
     for r in records:
         if r.get("outcome") != "error" and not str(r.get("selector", "")).startswith(TABLE_PREFIX):
             by_method.setdefault(r["method"], []).append(r)
-    lines = [f"Online SR beside the offline score on the `{table.protocol}` view-outcome table (`{table.method}`, "
-             f"{len(table.outcomes)} trials; [docs/benchmark.md](docs/benchmark.md#view-outcome-table-bench-table)). "
+    first = pairs[0][0]
+    if len(pairs) == 1:
+        head = (f"Online SR beside the offline score on the `{first.protocol}` view-outcome table (`{first.method}`, "
+                f"{len(first.outcomes)} trials; ")
+    else:
+        head = (f"Online SR beside the offline score on the `{first.protocol}` view-outcome tables ("
+                + "; ".join(f"`{t.method}`, {len(t.outcomes)} trials" for t, _ in pairs)
+                + "; each method on the table of its own grasp policy; ")
+    lines = [head + "[docs/benchmark.md](docs/benchmark.md#view-outcome-table-bench-table)). "
              "Offline, the selector chooses among the table's candidates from the same post-initial-view "
              "observation; online it chooses among all of them, and its SR is one grasp seed per trial:", "",
              "| method | online trials | online SR | trials in the table | online SR on them | offline SR | regret "
@@ -227,23 +241,25 @@ def online_offline_markdown(records: list[dict], table: LoadedTable, choices: di
     for method, recs in by_method.items():
         sr = float(np.mean([r["outcome"] == "success" for r in recs]))
         sel, grasp = str(recs[0].get("selector", "")), str(recs[0].get("grasp_policy", ""))
+        tab, chosen = by_grasp.get(grasp, pairs[0])
         mine = {int(r["trial"]): r for r in recs}
-        both = sorted(set(mine) & set(table.outcomes))
+        both = sorted(set(mine) & set(tab.outcomes))
         cells = [method, str(len(recs)), f"{100 * sr:.1f} %", str(len(both))]
         if both:
             cells.append(f"{100 * np.mean([mine[t]['outcome'] == 'success' for t in both]):.1f} %")
         else:
             cells.append("-")
-        ch = {t: choices.get(sel, {})[t] for t in both if t in choices.get(sel, {})}
+        ch = {t: chosen.get(sel, {})[t] for t in both if t in chosen.get(sel, {})}
         extra = _extra_views(method)
-        if grasp != table_grasp:
-            cells += [f"- (table of `{table_grasp}`, not `{grasp}`)", "-", "-"]
+        if grasp not in by_grasp:
+            have = ", ".join(f"`{g}`" for g in by_grasp)
+            cells += [f"- (table{'s' if len(by_grasp) > 1 else ''} of {have}, not `{grasp}`)", "-", "-"]
         elif extra:
             cells += [f"- ({extra} more views than the protocol; the table scores one)", "-", "-"]
         elif not ch:
             cells += [f"- (not scored: `bench table --score {sel}`)" if sel else "-", "-", "-"]
         else:
-            sc = offline_score({t: table.outcomes[t] for t in ch}, {t: table.candidates[t] for t in ch}, ch)
+            sc = offline_score({t: tab.outcomes[t] for t in ch}, {t: tab.candidates[t] for t in ch}, ch)
             note = "" if len(ch) == len(both) else f" ({len(ch)} trials)"
             cells += [f"{100 * sc.sr:.1f} %{note}", f"{100 * sc.regret:.1f} pts", f"{100 * sc.ceiling_sr:.1f} %"]
         lines.append("| " + " | ".join(cells) + " |")

@@ -242,6 +242,18 @@ def test_online_sr_beside_the_offline_score(tmp_path):
     assert "table of `ebm-centred`, not `antipodal`" in rows["fixed+antipodal"][5]
     assert "bench table --score other" in rows["other+ebm-centred"][5]
     assert "8 more views than the protocol" in rows["random10+ebm-centred"][5]  # never scored as one view
+    # two tables of the protocol, one per grasp policy: each method is scored on its own policy's table
+    other = LoadedTable("occ", "table:3x2+antipodal", {t: _draw([0.2, 0.3, 0.7], 2, rng) for t in trials[:4]},
+                        {t: np.zeros(2) for t in trials[:4]}, {t: [4, 40, 90] for t in trials[:4]}, [])
+    md2 = online_offline_markdown(recs, [(table, choices), (other, {"fixed": {t: 90 for t in trials[:4]}})])
+    rows2 = {line.split(" | ")[0].lstrip("| "): line.split(" | ") for line in md2.splitlines() if "+" in line[:30]}
+    assert rows2["fixed+ebm-centred"] == rows["fixed+ebm-centred"]
+    assert rows2["fixed+antipodal"][3] == "4" and rows2["fixed+antipodal"][5] == \
+        f"{100 * np.mean([other.outcomes[t][2].mean() for t in trials[:4]]):.1f} %"
+    assert "`table:3x2+antipodal`, 4 trials" in md2.splitlines()[0]
+    md3 = online_offline_markdown([dict(r, method="x+ebm", grasp_policy="ebm") for r in recs[:2]],
+                                  [(table, choices), (other, {})])
+    assert "tables of `ebm-centred`, `antipodal`, not `ebm`" in md3
     with pytest.raises(FileNotFoundError, match="no such file or folder"):
         table_for_report("/nonexistent/tables", "occ")
     assert table_for_report(Path(__file__).parent, "occ") is None  # a folder without occ.jsonl
@@ -326,3 +338,27 @@ def test_offline_activegrasp_scores_with_the_tables_grasp_model():
     _share_grasp_model(LoadedTable("occluded", "table:6x2+ebm-v2-centred", {}, {}, {}, []), sels.values())
     assert sels["activegrasp"].model_sha256 == v2 and sels["activegrasp-v1model"].model_sha256 == v1
     assert sels["random"].model_sha256 is None
+
+
+def test_table_doc_block_is_named_by_block(tmp_path, capsys):
+    """``bench table --summary --doc PATH --block NAME`` writes the table into ``<!-- bench-table:NAME -->`` (a second
+    table of a protocol, made with another grasp policy, has a block of its own); a missing block is a clear error."""
+    import json
+
+    from benchmarks import view_table_cli
+
+    out = tmp_path / "tables"
+    out.mkdir()
+    recs = [{"protocol": "quick", "method": "table:2x2+antipodal", "selector": "table:2x2", "trial": t,
+             "outcome": "success", "table": {"views": [{"candidate": 3, "outcomes": ["success", "drop"]},
+                                                        {"candidate": 9, "outcomes": ["fail", "fail"]}],
+                                              "no_view": {"outcomes": ["drop", "success"]}}} for t in range(3)]
+    (out / "quick.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    doc = tmp_path / "results.md"
+    doc.write_text("<!-- bench-table:quick-b -->\nold\n<!-- /bench-table:quick-b -->\n")
+    args = ["--protocol", "quick", "--out", str(out), "--summary", "--candidates", "2", "--doc", str(doc)]
+    assert view_table_cli.main(args) == 2  # no 'quick' block in the file
+    assert "no '<!-- bench-table:quick -->'" in capsys.readouterr().err
+    assert view_table_cli.main([*args, "--block", "quick-b"]) == 0
+    text = doc.read_text()
+    assert "\nold\n" not in text and "**quick**, `table:2x2+antipodal`" in text and "| trials | 3 |" in text
