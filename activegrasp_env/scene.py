@@ -129,6 +129,13 @@ class ScenePool:
     Generating a scene (dropping and settling the objects) is the slow part of a reset; loading a saved
     one is not. A pool is written by ``python -m benchmarks.make_scenes`` and described by its
     ``index.json``: ``{"object_set", "num_objects", "object_names", "scenes": [{"file", "seed", "target"}]}``.
+
+    An entry's ``target`` (an object name of its scene, optional) is the target of the scene the pool gives; the
+    scene file's own where it is left out. Several entries may share a file with different targets, so a pool can
+    be a list of (scene, target) pairs, e.g. the targets the first initial view sees least
+    (``python -m benchmarks.target_visibility --pool-index``). A pool may also be named by its index file instead
+    of its directory (``data/scenes/rl_train/occluded.json``; the files are relative to the index file's folder),
+    so one folder of scenes holds several pools.
     """
 
     root: Path
@@ -143,15 +150,22 @@ class ScenePool:
     """The seed each scene was generated from."""
     object_names: frozenset[str]
     """Every object name the pool's scenes use (to check them against an object set cheaply)."""
+    targets: tuple[str | None, ...] = ()
+    """Per entry, the target's object name (None: the scene file's own target)."""
+    index_file: str = "index.json"
+    """The index file's name in ``root``."""
 
     @staticmethod
     def load(root: str | Path) -> "ScenePool":
         """Read a pool's ``index.json``; FileNotFoundError if there is none, ValueError if it is malformed."""
         root = Path(root)
-        index_path = root / "index.json"
+        if root.suffix == ".json":  # the index file itself: one folder of scenes, several pools
+            index_path, root = root, root.parent
+        else:
+            index_path = root / "index.json"
         if not index_path.is_file():
-            raise FileNotFoundError(f"no scene pool at {root} (expected {index_path}); "
-                                    "make one with: python -m benchmarks.make_scenes --pool --object-set SET")
+            raise FileNotFoundError(f"no scene pool at {index_path} (a pool is a folder with index.json, or an index "
+                                    "file); make one with: python -m benchmarks.make_scenes --pool --object-set SET")
         try:
             d = json.loads(index_path.read_text())
             entries = d["scenes"]
@@ -164,6 +178,8 @@ class ScenePool:
                 files=files,
                 seeds=seeds,
                 object_names=frozenset(str(n) for n in d.get("object_names", ())),
+                targets=tuple(None if e.get("target") is None else str(e["target"]) for e in entries),
+                index_file=index_path.name,
             )
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
             raise ValueError(f"{index_path}: not a valid scene pool index ({e!r})") from e
@@ -178,7 +194,15 @@ class ScenePool:
         """The ``index``-th scene of the pool (read from its file)."""
         if not 0 <= index < len(self.files):
             raise IndexError(f"scene pool index {index} out of range [0, {len(self.files) - 1}]")
-        scene = Scene.load(self.root / self.files[index])
+        path = self.root / self.files[index]
+        scene = Scene.load(path)
         if scene.object_set != self.object_set:
-            raise ValueError(f"{self.root / self.files[index]}: object set {scene.object_set!r}, pool says {self.object_set!r}")
+            raise ValueError(f"{path}: object set {scene.object_set!r}, pool says {self.object_set!r}")
+        target = self.targets[index] if index < len(self.targets) else None
+        if target is not None and target != scene.target_name:
+            names = [o.name for o in scene.objects]
+            if target not in names:
+                raise ValueError(f"{self.root / self.index_file}: entry {index} names target {target!r}, which "
+                                 f"{path.name} does not hold; its objects: {names}")
+            scene = scene.with_target(names.index(target))
         return scene

@@ -348,6 +348,29 @@ def test_seeded_resets_draw_from_the_scene_pool_deterministically():
         env.close()
 
 
+def test_a_pool_of_scene_target_pairs_gives_the_env_its_targets(tmp_path):
+    """``scene_pool`` may name an index file whose entries set the target (a pool of (scene, target) pairs, as
+    ``benchmarks.target_visibility --pool-index`` writes): a reset from it grasps for that entry's target."""
+    import json
+    import shutil
+
+    src_dir = ActiveGraspEnv(num_candidates=8).scene_pool.root  # the shipped pool (nothing built yet)
+    index = json.loads((src_dir / "index.json").read_text())
+    e = index["scenes"][0]
+    shutil.copy(src_dir / e["file"], tmp_path / e["file"])
+    scene = Scene.load(tmp_path / e["file"])
+    other = scene.objects[(scene.target + 1) % len(scene.objects)].name
+    index["scenes"] = [dict(e, target=other)]
+    (tmp_path / "pairs.json").write_text(json.dumps(index))
+    env = ActiveGraspEnv(num_candidates=8, scene_source="pool", scene_pool=str(tmp_path / "pairs.json"))
+    try:
+        _, info = env.reset(seed=0)
+        assert info["scene_source"] == "pool" and info["target_name"] == other
+        assert info["target_index"] == (scene.target + 1) % len(scene.objects)
+    finally:
+        env.close()
+
+
 def test_generate_is_still_available_and_auto_falls_back_to_it():
     env = ActiveGraspEnv(num_candidates=8, num_objects=3)  # the pool holds 10-object scenes
     try:

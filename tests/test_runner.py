@@ -211,7 +211,7 @@ def test_protocol_errors_name_the_field(tmp_path, text, match):
 
 
 def test_protocol_names_and_paths(tmp_path):
-    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['occluded', 'oneview', 'paper100', 'paper400', 'quick'\]"):
+    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['occluded', 'occluded-train', 'oneview', 'paper100', 'paper400', 'quick'\]"):
         load_protocol("paper40")
     with pytest.raises(ProtocolError, match="does not exist"):
         load_protocol(tmp_path / "missing.toml")

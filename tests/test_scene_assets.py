@@ -110,3 +110,30 @@ def test_scene_pool_errors_are_clear(tmp_path):
     (tmp_path / "index.json").write_text("{not json")
     with pytest.raises(ValueError, match="not a valid scene pool index"):
         ScenePool.load(tmp_path)
+
+
+def test_a_pool_index_names_its_targets_and_may_be_a_file_of_its_own(tmp_path):
+    """A pool's entries may share a scene file with different targets (by object name), and a pool may be named by
+    its index file, so one folder of scenes holds several pools; a target the scene lacks is a clear error."""
+    import shutil
+
+    from activegrasp_env.scene import ScenePool
+
+    src = Scene.load(SCENES / "procedural" / "0000.json")
+    shutil.copy(SCENES / "procedural" / "0000.json", tmp_path / "0000.json")
+    names = [o.name for o in src.objects]
+    others = [i for i in range(len(names)) if i != src.target][:2]
+    index = {"object_set": "procedural", "num_objects": 10, "object_names": sorted(set(names)),
+             "scenes": [{"file": "0000.json", "seed": src.seed, "target": names[i]} for i in others]
+             + [{"file": "0000.json", "seed": src.seed}]}
+    (tmp_path / "hidden.json").write_text(json.dumps(index))
+    pool = ScenePool.load(tmp_path / "hidden.json")
+    assert len(pool) == 3 and pool.root == tmp_path
+    assert [pool.scene(i).target for i in range(3)] == [*others, src.target]  # no target: the file's own
+    assert pool.scene(0).objects == src.objects
+    with pytest.raises(FileNotFoundError, match="make_scenes"):
+        ScenePool.load(tmp_path)  # the folder has no index.json of its own
+    index["scenes"][0]["target"] = "procedural/no_such"
+    (tmp_path / "bad.json").write_text(json.dumps(index))
+    with pytest.raises(ValueError, match="entry 0 names target 'procedural/no_such'"):
+        ScenePool.load(tmp_path / "bad.json").scene(0)
