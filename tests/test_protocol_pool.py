@@ -42,5 +42,8 @@ def test_occluded_train_is_occluded_on_training_objects():
     benchmark_seeds = {e["seed"] for d in ("procedural", "ycb")
                        for e in json.loads((ROOT / "assets/scenes" / d / "index.json").read_text())["scenes"]}
     assert not benchmark_seeds & {t.scene_seed for t in trials}
-    index = pool_index(train, ROOT / "assets/scenes/pool/procedural/occluded.json")
+    committed = ROOT / "assets/scenes/pool/procedural/occluded.json"  # the RL agent's training pool, up to date
+    index = pool_index(train, committed)
     assert len(index["scenes"]) == len(trials) and index["env"]["num_initial_views"] == 1
+    assert json.loads(committed.read_text()) == index, ("rerun `python -m benchmarks.protocol_pool --protocol "
+                                                        "occluded-train --out assets/scenes/pool/procedural/occluded.json`")

@@ -61,6 +61,27 @@ def test_config_errors_name_the_allowed_values():
         RLTrainConfig.from_dict({"stepz": 3})
     with pytest.raises(ValueError, match="scene_pool must be a directory path"):
         RLTrainConfig(scene_pool=3)
+    with pytest.raises(ValueError, match="num_initial_views must be 1 or 2"):
+        RLTrainConfig(num_initial_views=3)
+
+
+def test_training_env_like_occluded_draws_the_training_protocols_pairs():
+    """``--scene-pool assets/scenes/pool/procedural/occluded.json --num-initial-views 1 --view-budget 1``: the
+    training env of issue 33, occluded's views on the (scene, target) pairs of the training protocol."""
+    from pathlib import Path
+
+    from policies.rl.view_selection import make_view_selection_env
+
+    pool = Path(__file__).resolve().parents[1] / "assets/scenes/pool/procedural/occluded.json"
+    cfg = RLTrainConfig(scene_pool=str(pool), num_initial_views=1, view_budget=1)
+    pairs = {(e["seed"], e["target"]) for e in json.loads(pool.read_text())["scenes"]}
+    env = make_view_selection_env(**cfg.env_kwargs())
+    try:
+        obs, info = env.reset(seed=3)
+        assert obs["view_valid"].tolist() == [1.0, 0.0] and int(obs["views_left"]) == 1  # 1 initial view, 1 to choose
+        assert (info["scene"]["seed"], info["target_name"]) in pairs and info["scene_source"] == "pool"
+    finally:
+        env.close()
 
 
 def test_resume_may_change_steps_and_workers_only():

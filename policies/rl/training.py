@@ -59,11 +59,16 @@ class RLTrainConfig:
     num_objects: int = 10
     """Objects per scene."""
     scene_pool: str | None = None
-    """Directory of a scene pool (``index.json``, e.g. from ``python -m benchmarks.make_scenes --out DIR``) that
-    the resets draw from, instead of the env's default (its shipped pool where it fits ``num_objects``, else
-    scenes generated at each reset)."""
+    """A scene pool the resets draw from, instead of the env's default (its shipped pool where it fits
+    ``num_objects``, else scenes generated at each reset): a directory with ``index.json`` (e.g. from
+    ``python -m benchmarks.make_scenes --out DIR``) or an index file of (scene, target) pairs, e.g. the training
+    protocol ``occluded-train``'s, ``assets/scenes/pool/procedural/occluded.json``
+    (``python -m benchmarks.protocol_pool``)."""
+    num_initial_views: int = 2
+    """Fixed initial views before the agent chooses (the paper protocols use 2, ``occluded`` 1)."""
     view_budget: int = 2
-    """Active views per episode (the benchmark protocols use 2; the agent only runs where this matches)."""
+    """Active views per episode (the paper protocols use 2, ``occluded`` 1; the agent only runs where its
+    initial views plus budget are at most what it was trained with)."""
     grasp_policy: str = "antipodal"
     """Grasp policy that ends each training episode (a name of :mod:`policies.grasping.registry`)."""
     image_size: int = 64
@@ -104,6 +109,9 @@ class RLTrainConfig:
             raise ValueError(f"scene_pool must be a directory path (str) or None, got {self.scene_pool!r}")
         if isinstance(self.view_budget, bool) or not isinstance(self.view_budget, int) or self.view_budget < 1:
             raise ValueError(f"view_budget must be a positive integer, got {self.view_budget!r}")
+        if isinstance(self.num_initial_views, bool) or self.num_initial_views not in (1, 2):
+            raise ValueError(f"num_initial_views must be 1 or 2 (the env's fixed initial views), got "
+                             f"{self.num_initial_views!r}")
 
     @property
     def object_set(self) -> str:
@@ -112,6 +120,7 @@ class RLTrainConfig:
     def env_kwargs(self) -> dict:
         """Keyword arguments of :func:`~policies.rl.view_selection.make_view_selection_env` for one worker."""
         kw = {"object_set": self.object_set, "num_objects": self.num_objects, "view_budget": self.view_budget,
+              "num_initial_views": self.num_initial_views,
               "grasp_policy": self.grasp_policy, "image_size": self.image_size, "early_grasp": False}
         if self.scene_pool is not None:
             kw.update(scene_source="pool", scene_pool=str(self.scene_pool))
@@ -331,14 +340,20 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=None)
     ap.add_argument("--grasp-policy", default=None, help=f"grasp policy ending each episode (default {d.grasp_policy})")
     ap.add_argument("--num-objects", type=int, default=None)
-    ap.add_argument("--scene-pool", default=None, help="scene pool directory the resets draw from (default: the env's)")
+    ap.add_argument("--scene-pool", default=None,
+                    help="scene pool the resets draw from: a directory with index.json or an index file of (scene, "
+                         "target) pairs, e.g. assets/scenes/pool/procedural/occluded.json (default: the env's)")
+    ap.add_argument("--num-initial-views", type=int, default=None,
+                    help=f"fixed initial views, 1 or 2 (default {d.num_initial_views})")
+    ap.add_argument("--view-budget", type=int, default=None, help=f"views the agent chooses (default {d.view_budget})")
     ap.add_argument("--n-steps", type=int, default=None, help=f"rollout steps per worker (default {d.n_steps})")
     ap.add_argument("--no-progress", action="store_true")
     a = ap.parse_args(argv)
     run = Path(a.out)
     base = RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())) if (run / "config.json").exists() else d
     given = {"env": a.env, "steps": a.steps, "workers": a.workers, "seed": a.seed, "grasp_policy": a.grasp_policy,
-             "num_objects": a.num_objects, "n_steps": a.n_steps, "scene_pool": a.scene_pool}
+             "num_objects": a.num_objects, "n_steps": a.n_steps, "scene_pool": a.scene_pool,
+             "num_initial_views": a.num_initial_views, "view_budget": a.view_budget}
     try:
         cfg = dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
         summary = train(cfg, run, progress=not a.no_progress)
