@@ -46,7 +46,8 @@ def test_the_readme_headline_quotes_the_generated_rows():
         assert row in results, f"README row not in {rp.RESULTS_DOC}: {row}"
 
 
-TABLES = ("paper100", "oneview", "occluded")  # the committed view-outcome tables under results/tables/
+TABLES = {"paper100": "tables", "oneview": "tables", "occluded": "tables", "occluded-v2": "tables/v2"}
+"""docs block -> the folder under results/ of the committed view-outcome table it shows (v2's: results/tables/v2)."""
 
 
 def test_the_committed_table_blocks_are_up_to_date():
@@ -56,12 +57,14 @@ def test_the_committed_table_blocks_are_up_to_date():
     from benchmarks.view_table import load_table
 
     committed = (ROOT / rp.RESULTS_DOC).read_text()
-    for proto in TABLES:
-        start, end = (m.format(proto) for m in vs.TABLE_MARK)
+    for name, folder in TABLES.items():
+        start, end = (m.format(name) for m in vs.TABLE_MARK)
         assert committed.count(start) == 1 == committed.count(end)
         block = committed[committed.index(start) + len(start): committed.index(end)].strip("\n")
-        path = ROOT / "results" / "tables" / f"{proto}.jsonl"
+        proto = name.split("-v")[0]
+        path = ROOT / "results" / folder / f"{proto}.jsonl"
         table = load_table(path)
         text = vs.table_doc_markdown(table, vs.read_choices(vs.choices_path(path), table)).rstrip("\n")
-        assert block == text, (f"the {proto} table block of {rp.RESULTS_DOC} is out of date: rerun `activegrasp bench "
-                               f"table --protocol {proto} --out results/tables --summary --doc`")
+        block_arg = "" if name == proto else f" --block {name}"
+        assert block == text, (f"the {name} table block of {rp.RESULTS_DOC} is out of date: rerun `activegrasp bench "
+                               f"table --protocol {proto} --out results/{folder} --summary --doc{block_arg}`")

@@ -1,6 +1,6 @@
 """Headroom of one extra view under two grasp models, on the same table trials (issue 31 with issue 32's v2).
 
-    python -m experiments.headroom_v2 [--a results/tables/occluded.jsonl] [--b runs/tables_v2/occluded.jsonl]
+    python -m experiments.headroom_v2 [--a results/tables/occluded.jsonl] [--b results/tables/v2/occluded.jsonl]
 
 Two view-outcome tables of one protocol (``activegrasp bench table``; the same trials, candidates and grasp seeds,
 another grasp policy) on the trials both hold: for each, the no-view SR, a random table view, the cross-fitted
@@ -58,7 +58,7 @@ def outcome_mix(tab, trials) -> dict[str, Counter]:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--a", default=str(ROOT / "results/tables/occluded.jsonl"), help="table A (default: v1's)")
-    ap.add_argument("--b", default=str(ROOT / "runs/tables_v2/occluded.jsonl"), help="table B (default: v2's)")
+    ap.add_argument("--b", default=str(ROOT / "results/tables/v2/occluded.jsonl"), help="table B (default: v2's)")
     ap.add_argument("--draws", type=int, default=2000, help="bootstrap draws (default 2000)")
     a = ap.parse_args(argv)
     tabs = [load_table(a.a), load_table(a.b)]
