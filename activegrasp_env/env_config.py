@@ -76,8 +76,14 @@ class EnvConfig:
     the reset does (what ``activegrasp bench table`` builds on; docs/env.md, "Snapshots"). Off by default, which
     keeps the records of the paper protocols reproducible; protocols made for the view-outcome table turn it on."""
     scene_pool: str | Path | None = None
-    """Directory of another scene pool (with an ``index.json``, as written by ``python -m
-    benchmarks.make_scenes``); default: the shipped pool of ``object_set``."""
+    """Another scene pool: a directory with an ``index.json`` (as written by ``python -m benchmarks.make_scenes``)
+    or a pool's index file (e.g. one of (scene, target) pairs, ``python -m benchmarks.protocol_pool``); default: the
+    shipped pool of ``object_set``."""
+    initial_eyes: tuple[tuple[float, float, float], ...] | None = None
+    """Camera positions (world frame, metres) of the fixed initial views, one per initial view, each looking at the
+    clutter region's centre; None: the paper's first ``num_initial_views`` (``ProtocolConfig.initial_eyes``, above
+    the table from the robot's side). A protocol can move its initial view, e.g. low and to the side; an eye the arm
+    cannot reach leaves that view as the arm's nearest pose (``info["initial_views_reached"]`` says so)."""
 
     def __post_init__(self) -> None:
         _choice("object_set", self.object_set, OBJECT_SETS)
@@ -106,6 +112,8 @@ class EnvConfig:
         if not isinstance(self.object_set_kwargs, dict):
             raise ValueError(f"object_set_kwargs must be a dict or None, got {type(self.object_set_kwargs).__name__}")
         object.__setattr__(self, "image_size", _image_size_field(self.image_size))
+        if self.initial_eyes is not None:
+            object.__setattr__(self, "initial_eyes", _eyes_field(self.initial_eyes, self.num_initial_views))
 
     # -- merging ------------------------------------------------------------------------------------------------
     @classmethod
@@ -143,8 +151,28 @@ class EnvConfig:
 
     def protocol(self) -> ProtocolConfig:
         """The trial protocol: the first ``num_initial_views`` fixed views and ``num_candidates`` candidates."""
-        base = ProtocolConfig()
-        return ProtocolConfig(initial_eyes=base.initial_eyes[: self.num_initial_views], num_candidates=self.num_candidates)
+        eyes = self.initial_eyes if self.initial_eyes is not None else ProtocolConfig().initial_eyes[: self.num_initial_views]
+        return ProtocolConfig(initial_eyes=eyes, num_candidates=self.num_candidates)
+
+
+EYE_BOX = ((-0.2, -0.8, 0.05), (1.0, 0.8, 1.0))
+"""(low, high) corners of the box an initial eye must lie in (world frame, metres): over and around the table."""
+
+
+def _eyes_field(eyes, count: int) -> tuple[tuple[float, float, float], ...]:
+    what = (f"initial_eyes must be {count} camera position(s) (x, y, z) in metres, one per initial view "
+            f"(num_initial_views = {count})")
+    try:
+        arr = np.asarray(eyes, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what}, got {eyes!r}") from None
+    if arr.shape != (count, 3) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what}, got {eyes!r}")
+    lo, hi = (np.array(c) for c in EYE_BOX)
+    bad = [tuple(e) for e in arr if np.any(e < lo) or np.any(e > hi)]
+    if bad:
+        raise ValueError(f"initial_eyes {bad} lie outside the box {EYE_BOX} around the table")
+    return tuple(tuple(float(v) for v in e) for e in arr)
 
 
 def _choice(name: str, value: Any, allowed: tuple[str, ...]) -> None:

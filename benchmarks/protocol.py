@@ -10,7 +10,7 @@ scene, target, repetition and seed. The file format, the target rule and the see
     [scenes]                         # object_set, dir, count | ids, num_objects
     [targets]                        # per_scene, max_min_extent, rule, max_visible_fraction
     [trials]                         # per_target
-    [env]                            # num_initial_views, view_budget, num_candidates, image_size, renderer, max_grasps, view_cost, restore_after_reset
+    [env]                            # num_initial_views, view_budget, num_candidates, image_size, renderer, max_grasps, view_cost, restore_after_reset, initial_eyes
 
 **Targets** of a scene: the scene file's own target first, then ``per_scene - 1`` more objects of the scene
 drawn without replacement by ``numpy.random.default_rng([1, seed, scene_seed])`` among its other objects of
@@ -49,7 +49,7 @@ PROTOCOL_DIR = Path(__file__).resolve().parent / "protocols"
 OBJECT_SETS = ("procedural", "ycb")
 RENDERERS = ("tiny", "egl")
 ENV_KEYS = ("num_initial_views", "view_budget", "num_candidates", "image_size", "renderer", "max_grasps", "view_cost",
-            "restore_after_reset")
+            "restore_after_reset", "initial_eyes")
 """The env settings a protocol may fix (the rest are the env's defaults)."""
 TARGET_RULES = ("seeded", "least-visible")
 """The target rules of ``[targets] rule`` (module docstring)."""

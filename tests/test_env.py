@@ -371,6 +371,34 @@ def test_a_pool_of_scene_target_pairs_gives_the_env_its_targets(tmp_path):
         env.close()
 
 
+def test_the_initial_view_can_be_moved():
+    """``initial_eyes`` moves the fixed initial views (a protocol's ``[env] initial_eyes``): the first view is taken
+    from the given eye, looking at the clutter region; a wrong count, shape or place is refused by name."""
+    from activegrasp_env.env_config import EnvConfig
+
+    low = (0.2, -0.35, 0.2)  # low, from the robot's right
+    assert EnvConfig(num_initial_views=1, initial_eyes=[list(low)]).protocol().initial_eyes == (low,)
+    assert EnvConfig(num_initial_views=1).protocol().initial_eyes == ((0.25, -0.25, 0.45),)  # the paper's first
+    for bad, match in (([low, low], r"must be 1 camera position"), ([(0.2, 0.1)], "must be 1 camera position"),
+                       ([(0.2, 0.1, float("nan"))], "must be 1"), ([(3.0, 0.0, 0.3)], "outside the box"),
+                       ("up", "must be 1")):
+        with pytest.raises(ValueError, match=match):
+            EnvConfig(num_initial_views=1, initial_eyes=bad)
+    env = ActiveGraspEnv(num_candidates=8, num_initial_views=1, initial_eyes=[low])
+    try:
+        obs, info = env.reset(seed=0)
+        assert info["initial_views_reached"] == [True]  # the arm reaches it (measured; (0.15, 0, 0.2) it does not)
+        assert np.allclose(obs["camera_poses"][0][:3, 3], low, atol=0.01)
+        default = ActiveGraspEnv(num_candidates=8, num_initial_views=1)
+        try:
+            ref, _ = default.reset(seed=0)
+        finally:
+            default.close()
+        assert not np.allclose(obs["camera_poses"][0], ref["camera_poses"][0])
+    finally:
+        env.close()
+
+
 def test_generate_is_still_available_and_auto_falls_back_to_it():
     env = ActiveGraspEnv(num_candidates=8, num_objects=3)  # the pool holds 10-object scenes
     try:

@@ -200,6 +200,9 @@ def test_target_rule_by_hand():
     ('[protocol]\nname = "x"\n[env]\nrenderer = "opengl"\n', r"env.renderer must be one of \['tiny', 'egl'\], got 'opengl'"),
     ('[protocol]\nname = "x"\n[env]\nview_budget = -1\n', r"\[env\]: view_budget must be an integer in \[0, 128\], got -1"),
     ('[protocol]\nname = "x"\n[env]\nimage_size = 64\n', r"\[env\]: image_size must be an int in \[256, 1024\]"),
+    ('[protocol]\nname = "x"\n[env]\nnum_initial_views = 1\ninitial_eyes = [[0.2, -0.35]]\n',
+     r"\[env\]: initial_eyes must be 1 camera position\(s\) \(x, y, z\)"),
+    ('[protocol]\nname = "x"\n[env]\ninitial_eyes = [[0.2, -0.35, 0.2]]\n', r"\[env\]: initial_eyes must be 2 camera"),
     ('scenes = 3\n[protocol]\nname = "x"\n', r"\[scenes\] must be a table"),
     ('[protocol\nname = "x"\n', r"not valid TOML"),
 ])
@@ -208,6 +211,20 @@ def test_protocol_errors_name_the_field(tmp_path, text, match):
     path.write_text(text)
     with pytest.raises(ProtocolError, match=match):
         load_protocol(path)
+
+
+def test_a_protocol_moves_its_initial_view(tmp_path):
+    """``[env] initial_eyes`` reaches the env's settings (and the protocol's hash, which the paper protocols keep)."""
+    path = tmp_path / "side.toml"
+    path.write_text('[protocol]\nname = "side"\n[env]\nnum_initial_views = 1\ninitial_eyes = [[0.2, -0.35, 0.2]]\n')
+    proto = load_protocol(path)
+    from activegrasp_env.env_config import EnvConfig
+
+    kw = proto.env_kwargs()
+    assert EnvConfig.merge(**kw).protocol().initial_eyes == ((0.2, -0.35, 0.2),)
+    plain = tmp_path / "plain.toml"
+    plain.write_text('[protocol]\nname = "side"\n[env]\nnum_initial_views = 1\n')
+    assert protocol_hash(proto, trial_list(proto)) != protocol_hash(load_protocol(plain), trial_list(load_protocol(plain)))
 
 
 def test_protocol_names_and_paths(tmp_path):
