@@ -133,7 +133,7 @@ class ScenePool:
     An entry's ``target`` (an object name of its scene, optional) is the target of the scene the pool gives; the
     scene file's own where it is left out. Several entries may share a file with different targets, so a pool can
     be a list of (scene, target) pairs, e.g. the targets the first initial view sees least
-    (``python -m benchmarks.target_visibility --pool-index``). A pool may also be named by its index file instead
+    (``python -m benchmarks.protocol_pool``). A pool may also be named by its index file instead
     of its directory (``data/scenes/rl_train/occluded.json``; the files are relative to the index file's folder),
     so one folder of scenes holds several pools.
     """

@@ -2,6 +2,7 @@
 ``[targets] rule = "least-visible"`` (the ``occluded`` protocol).
 
     python -m benchmarks.target_visibility --scenes assets/scenes/ycb      # -> assets/scenes/ycb/visibility.json
+    python -m benchmarks.target_visibility --scenes assets/scenes/ycb --eye 0.25 -0.4 0.15 --out side.json
 
 For every object of a scene: the arm moves the wrist camera to the first fixed initial view (as the env's reset
 does), the object's pixels are counted in that view of the whole scene (``visible``), then in the same camera
@@ -43,8 +44,10 @@ def scene_visibility(world, scene, view_pose: np.ndarray) -> dict:
     return {"visible": visible, "alone": alone, "fraction": [round(f, 4) if math.isfinite(f) else None for f in frac]}
 
 
-def measure(scene_dir: str | Path, count: int | None = None, progress: bool = True) -> dict:
-    """The visibility of every object of the first ``count`` scenes of ``scene_dir/index.json``."""
+def measure(scene_dir: str | Path, count: int | None = None, progress: bool = True,
+            eye: tuple[float, float, float] | None = None) -> dict:
+    """The visibility of every object of the first ``count`` scenes of ``scene_dir/index.json``, from the first
+    fixed initial view (``eye``: from that camera position instead, as a protocol's ``[env] initial_eyes``)."""
     from tqdm import tqdm
 
     from activegrasp_env.env_config import EnvConfig
@@ -55,7 +58,7 @@ def measure(scene_dir: str | Path, count: int | None = None, progress: bool = Tr
     scene_dir = Path(scene_dir)
     index = json.loads((scene_dir / "index.json").read_text())["scenes"][:count]
     first = Scene.load(scene_dir / index[0]["file"])
-    cfg = EnvConfig(object_set=first.object_set, num_initial_views=1)
+    cfg = EnvConfig(object_set=first.object_set, num_initial_views=1, initial_eyes=None if eye is None else [eye])
     proto = cfg.protocol()
     pose = initial_view_poses(proto)[0]
     world = World(cfg.world_config())
@@ -87,8 +90,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenes", default="assets/scenes/ycb", help="a scene folder with index.json")
     ap.add_argument("--count", type=int, default=None, help="the first N scenes (default: all)")
     ap.add_argument("--out", default=None, help=f"output file (default: <scenes>/{VISIBILITY_FILE})")
+    ap.add_argument("--eye", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"),
+                    help="measure from this camera position (a protocol's [env] initial_eyes) instead of the first "
+                         "fixed initial view; write it elsewhere with --out")
     a = ap.parse_args(argv)
-    data = measure(a.scenes, a.count)
+    if a.eye is not None and a.out is None:
+        ap.error("--eye measures another view: give --out, so the committed figures of the first view stay")
+    data = measure(a.scenes, a.count, eye=None if a.eye is None else tuple(a.eye))
     out = Path(a.out) if a.out else Path(a.scenes) / VISIBILITY_FILE
     out.write_text(json.dumps(data, indent=1) + "\n")
     fr = [f for s in data["scenes"].values() for f in s["fraction"] if f is not None]

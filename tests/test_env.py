@@ -350,7 +350,7 @@ def test_seeded_resets_draw_from_the_scene_pool_deterministically():
 
 def test_a_pool_of_scene_target_pairs_gives_the_env_its_targets(tmp_path):
     """``scene_pool`` may name an index file whose entries set the target (a pool of (scene, target) pairs, as
-    ``benchmarks.target_visibility --pool-index`` writes): a reset from it grasps for that entry's target."""
+    ``benchmarks.protocol_pool`` writes): a reset from it grasps for that entry's target."""
     import json
     import shutil
 
