@@ -8,7 +8,7 @@ scene, target, repetition and seed. The file format, the target rule and the see
 
     [protocol]                       # name (required), description, seed
     [scenes]                         # object_set, dir, count | ids, num_objects
-    [targets]                        # per_scene, max_min_extent, rule, max_visible_fraction
+    [targets]                        # per_scene, max_min_extent, rule, max_visible_fraction, visibility
     [trials]                         # per_target
     [env]                            # num_initial_views, view_budget, num_candidates, image_size, renderer, max_grasps, view_cost, restore_after_reset, initial_eyes
 
@@ -18,7 +18,10 @@ drawn without replacement by ``numpy.random.default_rng([1, seed, scene_seed])``
 then, if too few are graspable, among the rest (``rule = "seeded"``, the default). With ``rule =
 "least-visible"`` the targets are the scene's graspable-size objects that the first fixed initial view sees least:
 visible fraction (``benchmarks.target_visibility``, committed as ``<scene dir>/visibility.json``) below
-``max_visible_fraction`` (0.8), least visible first, at most ``per_scene``; a scene may give fewer or none.
+``max_visible_fraction`` (0.8), least visible first, at most ``per_scene``; a scene may give fewer or none. The
+figures must be measured from the protocol's first initial view: a protocol that moves it (``[env] initial_eyes``)
+names a file measured from its eye (``[targets] visibility``, a file in the scene folder, made by
+``python -m benchmarks.target_visibility --eye X Y Z --out ...``); a file measured from another eye is an error.
 **Trial order** is repetition-major (every scene and target
 once, then again), so a protocol with ``per_target = 1`` is a prefix of the same protocol with more
 repetitions. **Seeds**: the trial (scene seed ``s``, target ``t``, repetition ``r``) of a protocol with seed
@@ -82,6 +85,8 @@ class Protocol:
     """``"seeded"`` (the scene's own target, then seeded draws) or ``"least-visible"`` (module docstring)."""
     target_max_visible: float = 0.8
     """With ``"least-visible"``: only objects whose visible fraction in the first initial view is below this."""
+    target_visibility: str = "visibility.json"
+    """With ``"least-visible"``: the file of visible fractions in the scene folder, measured from the first initial view."""
     trials_per_target: int = 1
     env: dict = field(default_factory=dict)
     """Env settings (keys of :data:`ENV_KEYS`); object_set and num_objects come from ``[scenes]``."""
@@ -109,6 +114,8 @@ class Protocol:
         d["scene_ids"] = None if self.scene_ids is None else list(self.scene_ids)
         if self.target_rule == "seeded":  # not written for the default rule: the older protocols keep their hashes
             del d["target_rule"], d["target_max_visible"]
+        if self.target_visibility == "visibility.json":  # nor the default file
+            d.pop("target_visibility", None)
         return d
 
 
@@ -136,7 +143,7 @@ class Trial:
 _SCHEMA: dict[str, tuple[str, ...]] = {
     "protocol": ("name", "description", "seed"),
     "scenes": ("object_set", "dir", "count", "ids", "num_objects"),
-    "targets": ("per_scene", "max_min_extent", "rule", "max_visible_fraction"),
+    "targets": ("per_scene", "max_min_extent", "rule", "max_visible_fraction", "visibility"),
     "trials": ("per_target",),
     "env": ENV_KEYS,
 }
@@ -224,6 +231,11 @@ def parse_protocol(data: dict, base_dir: str | os.PathLike | None = None, source
     max_visible = _number("targets.max_visible_fraction", t.get("max_visible_fraction", 0.8), 0.0)
     if max_visible > 1.0:
         raise ProtocolError(f"targets.max_visible_fraction must be in [0, 1], got {max_visible}")
+    if "visibility" in t and rule != "least-visible":
+        raise ProtocolError("targets.visibility belongs to rule = \"least-visible\"")
+    visibility = _string("targets.visibility", t.get("visibility", "visibility.json"))
+    if not visibility.endswith(".json") or Path(visibility).name != visibility:
+        raise ProtocolError(f"targets.visibility must be the name of a .json file in the scene folder, got {visibility!r}")
     per_target = _integer("trials.per_target", r.get("per_target", 1), 1)
 
     env = dict(e)
@@ -239,7 +251,7 @@ def parse_protocol(data: dict, base_dir: str | os.PathLike | None = None, source
     proto = Protocol(name=name, description=description, seed=seed, object_set=object_set, scene_dir=str(scene_dir),
                      scene_count=count, scene_ids=ids, num_objects=num_objects, targets_per_scene=per_scene,
                      target_max_min_extent=max_extent, target_rule=rule, target_max_visible=max_visible,
-                     trials_per_target=per_target, env=env, source=source)
+                     target_visibility=visibility, trials_per_target=per_target, env=env, source=source)
     scene_entries(proto)  # the scenes must exist now, not when a worker starts
     return proto
 
@@ -354,6 +366,16 @@ def least_visible_targets(scene, fractions: list[float], per_scene: int, max_vis
     return sorted(ok, key=lambda i: (fractions[i], i))[:per_scene]
 
 
+def first_initial_eye(proto: Protocol) -> tuple[float, float, float]:
+    """The camera position of the protocol's first fixed initial view (``[env] initial_eyes`` or the paper's)."""
+    eyes = proto.env.get("initial_eyes")
+    if eyes:
+        return tuple(float(v) for v in eyes[0])
+    from activegrasp_env.protocol import ProtocolConfig
+
+    return tuple(float(v) for v in ProtocolConfig().initial_eyes[0])
+
+
 def trial_seed(protocol_seed: int, scene_seed: int, target: int, repeat: int) -> int:
     """The seed of one trial (env reset, view selector, grasp policy)."""
     ss = np.random.SeedSequence([TRIAL_STREAM, protocol_seed, scene_seed & 0xFFFFFFFF, target, repeat])
@@ -377,10 +399,14 @@ def trial_list(proto: Protocol, extents: Callable[[str], tuple[float, float, flo
     if proto.target_rule == "least-visible":
         from .target_visibility import load_visibility
 
-        vis = load_visibility(proto.scene_dir)
+        vis_file = Path(proto.scene_dir) / proto.target_visibility
+        try:
+            vis = load_visibility(proto.scene_dir, proto.target_visibility, eye=first_initial_eye(proto))
+        except ValueError as err:
+            raise ProtocolError(str(err)) from None
         missing = [path.stem for path, _ in scenes if path.stem not in vis]
         if missing:
-            raise ProtocolError(f"{Path(proto.scene_dir) / 'visibility.json'} has no figures for scenes {missing}: "
+            raise ProtocolError(f"{vis_file} has no figures for scenes {missing}: "
                                 f"rerun `python -m benchmarks.target_visibility --scenes {proto.scene_dir}`")
         per_scene = [(path, scene, least_visible_targets(scene, vis[path.stem], proto.targets_per_scene,
                                                          proto.target_max_visible, proto.target_max_min_extent, extents))

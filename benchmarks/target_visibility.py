@@ -75,13 +75,21 @@ def measure(scene_dir: str | Path, count: int | None = None, progress: bool = Tr
     return out
 
 
-def load_visibility(scene_dir: str | Path) -> dict[str, list[float]]:
-    """scene file stem -> per-object visible fractions (NaN: outside the image), from ``scene_dir/visibility.json``."""
-    path = Path(scene_dir) / VISIBILITY_FILE
+def load_visibility(scene_dir: str | Path, name: str = VISIBILITY_FILE,
+                    eye: tuple[float, float, float] | None = None) -> dict[str, list[float]]:
+    """scene file stem -> per-object visible fractions (NaN: outside the image), from ``scene_dir/name``.
+    ``eye``: the camera position the figures must have been measured from (ValueError naming both if not)."""
+    path = Path(scene_dir) / name
     if not path.exists():
+        how = "" if eye is None else " --eye " + " ".join(f"{v:g}" for v in eye) + f" --out {path}"
         raise FileNotFoundError(f"{path} is missing: measure it with `python -m benchmarks.target_visibility "
-                                f"--scenes {scene_dir}`")
+                                f"--scenes {scene_dir}{how}`")
     data = json.loads(path.read_text())
+    measured = data.get("view", {}).get("eye")
+    if eye is not None and (measured is None or not np.allclose(measured, eye, atol=1e-6)):
+        raise ValueError(f"{path} was measured from the eye {measured}, but the first initial view is at {list(eye)}: "
+                         f"measure it from that eye (python -m benchmarks.target_visibility --scenes {scene_dir} "
+                         f"--eye {' '.join(f'{v:g}' for v in eye)} --out FILE) and name FILE in [targets] visibility")
     return {k: [math.nan if f is None else float(f) for f in v["fraction"]] for k, v in data["scenes"].items()}
 
 

@@ -131,6 +131,29 @@ def test_occluded_protocol_targets(ycb_dir, tmp_path):
         trial_list(load_protocol(tmp_path / "o.toml"))
 
 
+def test_sideview_protocol_targets_come_from_its_own_eye(ycb_dir, tmp_path):
+    """``sideview`` moves its one initial view low to the side, so its targets are the least visible from that
+    eye (``[targets] visibility``); figures measured from another eye than the first initial view are refused."""
+    from benchmarks.target_visibility import load_visibility
+
+    proto = load_protocol("sideview")
+    trials = trial_list(proto)
+    side = load_visibility(ROOT / "assets/scenes/ycb", "visibility_side.json", eye=(0.25, -0.4, 0.15))
+    pairs = {(t.scene, t.target) for t in trials}
+    assert len(trials) == 3 * len(pairs) == 309 and proto.env["initial_eyes"] == [[0.25, -0.4, 0.15]]
+    assert all(side[t.scene][t.target] < 0.85 for t in trials)
+    assert pairs != {(t.scene, t.target) for t in trial_list(load_protocol("occluded"))}  # another eye, other targets
+    text = (ROOT / "benchmarks/protocols/sideview.toml").read_text()
+    (tmp_path / "wrong.toml").write_text(text.replace('visibility = "visibility_side.json"', 'visibility = "visibility.json"')
+                                         .replace('dir = "assets/scenes/ycb"', f'dir = "{ROOT / "assets/scenes/ycb"}"'))
+    with pytest.raises(ProtocolError, match=r"measured from the eye \[0.25, -0.25, 0.45\].*initial view is at \[0.25, -0.4, 0.15\]"):
+        trial_list(load_protocol(tmp_path / "wrong.toml"))
+    with pytest.raises(ProtocolError, match="targets.visibility belongs to rule"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"visibility": "v.json"}})
+    with pytest.raises(ProtocolError, match="the name of a .json file in the scene folder"):
+        parse_protocol({"protocol": {"name": "x"}, "targets": {"rule": "least-visible", "visibility": "../v.json"}})
+
+
 def test_quick_protocol_trials():
     proto = load_protocol("quick")
     trials = trial_list(proto)
