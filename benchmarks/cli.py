@@ -14,6 +14,7 @@ Each subcommand hands its remaining arguments to a module's ``main(argv)``, so `
     activegrasp train ebm --data D --out RUN --minutes M                # the energy-based grasp model
     activegrasp train export --run RUN --out assets/models/ebm.pt         # ship a trained model
     activegrasp train rl --env ActiveGrasp-Procedural-v0 --steps N --out RUN  # an RL view-selection agent
+    activegrasp train bandit --table results/tables/train --out RUN          # one fitted to a view-outcome table
     activegrasp objects procedural-list       # regenerate the procedural object list
 
 Modules are imported only when their subcommand runs, so ``activegrasp --help`` is instant.
@@ -62,6 +63,7 @@ GROUPS: dict[str, dict[str, tuple]] = {
         "export": ("policies.grasping.ebm.export", "export a training run as a shippable model file"),
         "rl": ("policies.rl.training", "train a MaskablePPO view-selection agent (resumable)"),
         "rl-curve": ("policies.rl.curve", "the learning curve PNG of an RL run"),
+        "bandit": ("benchmarks.table_bandit", "an RL view-selection agent fitted to a view-outcome table's outcomes"),
     },
     "objects": {
         "procedural-list": ("activegrasp_env.objects.procedural_list", "regenerate the procedural object list"),
