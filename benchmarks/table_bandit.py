@@ -87,7 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         env = {"procedural": "ActiveGrasp-Procedural-v0", "ycb": "ActiveGrasp-YCB-v0"}[proto.object_set]
         train_cfg = RLTrainConfig(env=env, seed=a.seed, num_objects=proto.num_objects, scene_pool=pool,
                                   num_initial_views=int(proto.env.get("num_initial_views", 2)), view_budget=1,
-                                  grasp_policy=grasp)
+                                  initial_eyes=proto.env.get("initial_eyes"), grasp_policy=grasp)
     except (ValueError, ProtocolError, FileNotFoundError) as e:
         print(f"activegrasp train bandit: error: {e}", file=sys.stderr)
         return 2

@@ -84,6 +84,19 @@ def test_training_env_like_occluded_draws_the_training_protocols_pairs():
         env.close()
 
 
+def test_a_training_run_keeps_where_its_initial_view_is():
+    """``--initial-eye 0.25 -0.4 0.15`` (sideview's eye): kept in config.json, given to the env, validated as the
+    env validates it; a run without it writes no such key (older runs resume unchanged)."""
+    cfg = RLTrainConfig(num_initial_views=1, view_budget=1, initial_eyes=[[0.25, -0.4, 0.15]])
+    assert cfg.env_kwargs()["initial_eyes"] == ((0.25, -0.4, 0.15),)
+    assert RLTrainConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+    assert "initial_eyes" not in RLTrainConfig().to_dict() and "initial_eyes" not in RLTrainConfig().env_kwargs()
+    with pytest.raises(ValueError, match=r"initial_eyes must be 1 camera position\(s\)"):
+        RLTrainConfig(num_initial_views=1, initial_eyes=[[0.25, -0.4]])
+    with pytest.raises(ValueError, match=r"'initial_eyes'"):
+        check_resume(RLTrainConfig(num_initial_views=1, view_budget=1), cfg)
+
+
 def test_resume_may_change_steps_and_workers_only():
     saved = RLTrainConfig(steps=100, workers=2, seed=1)
     check_resume(saved, RLTrainConfig(steps=400, workers=1, seed=1))  # no error

@@ -66,6 +66,9 @@ class RLTrainConfig:
     (``python -m benchmarks.protocol_pool``)."""
     num_initial_views: int = 2
     """Fixed initial views before the agent chooses (the paper protocols use 2, ``occluded`` 1)."""
+    initial_eyes: tuple[tuple[float, float, float], ...] | None = None
+    """Where the fixed initial views are taken from (one camera position per initial view, as a protocol's
+    ``[env] initial_eyes``, e.g. ``sideview``'s ``((0.25, -0.4, 0.15),)``); None: the paper's."""
     view_budget: int = 2
     """Active views per episode (the paper protocols use 2, ``occluded`` 1; the agent only runs where its
     initial views plus budget are at most what it was trained with)."""
@@ -112,6 +115,11 @@ class RLTrainConfig:
         if isinstance(self.num_initial_views, bool) or self.num_initial_views not in (1, 2):
             raise ValueError(f"num_initial_views must be 1 or 2 (the env's fixed initial views), got "
                              f"{self.num_initial_views!r}")
+        if self.initial_eyes is not None:
+            from activegrasp_env.env_config import EnvConfig
+
+            eyes = EnvConfig(num_initial_views=self.num_initial_views, initial_eyes=self.initial_eyes).initial_eyes
+            object.__setattr__(self, "initial_eyes", tuple(tuple(float(v) for v in e) for e in eyes))
 
     @property
     def object_set(self) -> str:
@@ -124,11 +132,17 @@ class RLTrainConfig:
               "grasp_policy": self.grasp_policy, "image_size": self.image_size, "early_grasp": False}
         if self.scene_pool is not None:
             kw.update(scene_source="pool", scene_pool=str(self.scene_pool))
+        if self.initial_eyes is not None:
+            kw["initial_eyes"] = self.initial_eyes
         return kw
 
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["net_arch"] = list(self.net_arch)
+        if self.initial_eyes is None:
+            del d["initial_eyes"]  # older runs' config.json have no such key, and resume unchanged
+        else:
+            d["initial_eyes"] = [list(e) for e in self.initial_eyes]
         return d
 
     @classmethod
@@ -140,6 +154,8 @@ class RLTrainConfig:
         d = dict(d)
         if "net_arch" in d:
             d["net_arch"] = tuple(int(x) for x in d["net_arch"])
+        if d.get("initial_eyes") is not None:
+            d["initial_eyes"] = tuple(tuple(float(v) for v in e) for e in d["initial_eyes"])
         return cls(**d)
 
 
@@ -263,7 +279,7 @@ def _callback(run: Path, cfg: RLTrainConfig, start_steps: int, wall0: float, t0:
 def check_resume(saved: RLTrainConfig, given: RLTrainConfig, run: str | os.PathLike = "the run") -> None:
     """ValueError naming every setting that differs between a run's saved config and a resume's, other than
     the :data:`RESUMABLE` ones."""
-    diff = {k: (getattr(saved, k), getattr(given, k)) for k in saved.to_dict()
+    diff = {k: (getattr(saved, k), getattr(given, k)) for k in (f.name for f in dataclasses.fields(saved))
             if k not in RESUMABLE and getattr(saved, k) != getattr(given, k)}
     if diff:
         raise ValueError(f"{run} was started with other settings {diff} (saved, given); use a new --out, or the "
@@ -345,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
                          "target) pairs, e.g. assets/scenes/pool/procedural/occluded.json (default: the env's)")
     ap.add_argument("--num-initial-views", type=int, default=None,
                     help=f"fixed initial views, 1 or 2 (default {d.num_initial_views})")
+    ap.add_argument("--initial-eye", type=float, nargs=3, action="append", default=None, metavar=("X", "Y", "Z"),
+                    help="where a fixed initial view is taken from, once per initial view (a protocol's [env] "
+                         "initial_eyes, e.g. sideview's 0.25 -0.4 0.15; default: the paper's)")
     ap.add_argument("--view-budget", type=int, default=None, help=f"views the agent chooses (default {d.view_budget})")
     ap.add_argument("--n-steps", type=int, default=None, help=f"rollout steps per worker (default {d.n_steps})")
     ap.add_argument("--no-progress", action="store_true")
@@ -353,7 +372,8 @@ def main(argv: list[str] | None = None) -> int:
     base = RLTrainConfig.from_dict(json.loads((run / "config.json").read_text())) if (run / "config.json").exists() else d
     given = {"env": a.env, "steps": a.steps, "workers": a.workers, "seed": a.seed, "grasp_policy": a.grasp_policy,
              "num_objects": a.num_objects, "n_steps": a.n_steps, "scene_pool": a.scene_pool,
-             "num_initial_views": a.num_initial_views, "view_budget": a.view_budget}
+             "num_initial_views": a.num_initial_views, "view_budget": a.view_budget,
+             "initial_eyes": None if a.initial_eye is None else tuple(tuple(e) for e in a.initial_eye)}
     try:
         cfg = dataclasses.replace(base, **{k: v for k, v in given.items() if v is not None})
         summary = train(cfg, run, progress=not a.no_progress)
