@@ -1,4 +1,5 @@
 """The view-outcome table's statistics (benchmarks.view_table_stats) on synthetic tables whose truth is known."""
+import json
 from pathlib import Path
 
 import numpy as np
@@ -154,6 +155,21 @@ def test_a_table_trial_on_the_simulator_is_the_runners_own_continuation(tmp_path
     bare = ["--protocol", str(proto), "--out", str(tmp_path / "a"), "--summary", "--no-progress"]
     assert view_table_cli.main([*bare, "--candidates", "2"]) == 0
     assert view_table_cli.main([*bare, "--candidates", "3"]) == 2
+    # the table as the samples of `train bandit`: the trial's own observation, its candidates and success rates;
+    # the fitted agent is an ordinary rl: selector, which chooses among the table's candidates
+    from benchmarks import table_bandit
+    from policies.views.registry import make_selector
+
+    samples, k, slots = table_bandit.table_samples(loaded, proto, progress=False)
+    assert (len(samples), k, slots) == (1, 128, 2)  # one trial; the env's 128 candidates; 1 initial + 1 chosen view
+    assert samples[0].actions.tolist() == tab["candidates"]
+    assert samples[0].rewards.tolist() == pytest.approx(loaded.outcomes[0].mean(axis=1).tolist())
+    agent = tmp_path / "bandit"
+    assert table_bandit.main(["--table", str(tmp_path / "a"), "--protocol", str(proto), "--out", str(agent),
+                              "--epochs", "2", "--val-fraction", "0", "--no-progress"]) == 0
+    assert json.loads((agent / "config.json").read_text())["grasp_policy"] == "antipodal"
+    assert offline_choices(loaded, make_selector(f"rl:{agent}"), proto)[0] in tab["candidates"]
+    assert table_bandit.main(["--table", str(tmp_path / "a"), "--out", str(agent)]) == 2  # tiny1 is not shipped
 
 
 def test_table_method_strings():
