@@ -28,22 +28,26 @@ def test_the_pool_of_a_protocol_gives_its_scenes_and_targets(tmp_path, capsys):
         main(["--protocol", "quick", "--out", str(tmp_path / "pool")])  # not a .json index
 
 
-def test_occluded_train_is_occluded_on_training_objects():
-    """The shipped training protocol: procedural scenes of the pool (never YCB, disjoint from the benchmark's
-    scenes), targets under 0.85 visible, and occluded's env settings."""
+@pytest.mark.parametrize("name,pool,visibility", [("occluded", "occluded.json", "visibility.json"),
+                                                    ("sideview", "sideview.json", "visibility_side.json")])
+def test_a_training_protocol_is_its_benchmark_on_training_objects(name, pool, visibility):
+    """The shipped training protocols (``occluded-train``, ``sideview-train``): procedural scenes of the pool (never
+    YCB, disjoint from the benchmark's scenes), targets under 0.85 visible from the protocol's own first view, the
+    benchmark protocol's env settings, and a committed pool index that is up to date."""
     from benchmarks.target_visibility import load_visibility
 
-    train, bench = load_protocol("occluded-train"), load_protocol("occluded")
+    train, bench = load_protocol(f"{name}-train"), load_protocol(name)
     assert train.object_set == "procedural" and train.env == bench.env
     assert (train.target_rule, train.target_max_visible) == (bench.target_rule, bench.target_max_visible)
+    assert train.target_visibility == bench.target_visibility == visibility
     trials = trial_list(train)
-    vis = load_visibility(ROOT / "assets/scenes/pool/procedural")
+    vis = load_visibility(ROOT / "assets/scenes/pool/procedural", visibility)
     assert len(trials) >= 100 and all(vis[t.scene][t.target] < 0.85 for t in trials)
     benchmark_seeds = {e["seed"] for d in ("procedural", "ycb")
                        for e in json.loads((ROOT / "assets/scenes" / d / "index.json").read_text())["scenes"]}
     assert not benchmark_seeds & {t.scene_seed for t in trials}
-    committed = ROOT / "assets/scenes/pool/procedural/occluded.json"  # the RL agent's training pool, up to date
+    committed = ROOT / "assets/scenes/pool/procedural" / pool  # the RL agent's training pool, up to date
     index = pool_index(train, committed)
     assert len(index["scenes"]) == len(trials) and index["env"]["num_initial_views"] == 1
-    assert json.loads(committed.read_text()) == index, ("rerun `python -m benchmarks.protocol_pool --protocol "
-                                                        "occluded-train --out assets/scenes/pool/procedural/occluded.json`")
+    assert json.loads(committed.read_text()) == index, (f"rerun `python -m benchmarks.protocol_pool --protocol "
+                                                        f"{name}-train --out {committed.relative_to(ROOT)}`")
