@@ -46,7 +46,8 @@ def test_the_readme_headline_quotes_the_generated_rows():
         assert row in results, f"README row not in {rp.RESULTS_DOC}: {row}"
 
 
-TABLES = {"paper100": "tables", "oneview": "tables", "occluded": "tables", "occluded-v2": "tables/v2"}
+TABLES = {"paper100": "tables", "oneview": "tables", "occluded": "tables", "occluded-v2": "tables/v2",
+          "sideview": "tables/v2"}
 """docs block -> the folder under results/ of the committed view-outcome table it shows (v2's: results/tables/v2)."""
 
 
