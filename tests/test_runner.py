@@ -251,7 +251,7 @@ def test_a_protocol_moves_its_initial_view(tmp_path):
 
 
 def test_protocol_names_and_paths(tmp_path):
-    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['occluded', 'occluded-train', 'oneview', 'paper100', 'paper400', 'quick'\]"):
+    with pytest.raises(ProtocolError, match=r"unknown protocol 'paper40' \(did you mean 'paper400'\?\); shipped protocols: \['occluded', 'occluded-train', 'oneview', 'paper100', 'paper400', 'quick', 'sideview', 'sideview-train'\]"):
         load_protocol("paper40")
     with pytest.raises(ProtocolError, match="does not exist"):
         load_protocol(tmp_path / "missing.toml")
