@@ -32,6 +32,7 @@ The benchmark (``activegrasp bench run`` / ``report``, ``activegrasp demo``, ``a
 ``view_table_stats``      a view-outcome table's ceiling, floor, headroom and offline selector scores
 ``target_visibility``     how much of each scene object the first initial view sees (the ``least-visible`` target rule)
 ``protocol_pool``         a protocol's (scene, target) pairs as a scene pool index: training envs drawn like it
+``table_bandit``          ``activegrasp train bandit``: an RL agent fitted to a view-outcome table (its samples)
 ``make_scenes``           regenerate the fixed benchmark scene files and scene pools
 ``mine_grasps``           ``data mine``: on-policy hard negatives, a grasp policy built by name for the data miner
 ``demo``                  ``make demo``: a few episodes and the view sheet

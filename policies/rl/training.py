@@ -115,10 +115,17 @@ class RLTrainConfig:
         if isinstance(self.num_initial_views, bool) or self.num_initial_views not in (1, 2):
             raise ValueError(f"num_initial_views must be 1 or 2 (the env's fixed initial views), got "
                              f"{self.num_initial_views!r}")
-        if self.initial_eyes is not None:
-            from activegrasp_env.env_config import EnvConfig
+        if self.initial_eyes is not None:  # the shape here; the env checks that the eyes lie around the table
+            import numpy as np
 
-            eyes = EnvConfig(num_initial_views=self.num_initial_views, initial_eyes=self.initial_eyes).initial_eyes
+            what = (f"initial_eyes must be {self.num_initial_views} camera position(s) (x, y, z) in metres, one per "
+                    f"initial view (num_initial_views = {self.num_initial_views})")
+            try:
+                eyes = np.asarray(self.initial_eyes, dtype=np.float64)
+            except (TypeError, ValueError):
+                raise ValueError(f"{what}, got {self.initial_eyes!r}") from None
+            if eyes.shape != (self.num_initial_views, 3) or not np.all(np.isfinite(eyes)):
+                raise ValueError(f"{what}, got {self.initial_eyes!r}")
             object.__setattr__(self, "initial_eyes", tuple(tuple(float(v) for v in e) for e in eyes))
 
     @property
